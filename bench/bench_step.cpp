@@ -314,7 +314,7 @@ void BM_NeighborRebuild(benchmark::State& state) {
   omp_set_num_threads(static_cast<int>(state.range(0)));
   hf::Engine e = packed();
   for (auto _ : state) {
-    e.neighbors.build(e.particles, e.wall_contacts, e.table);
+    e.neighbors.build(e.particles, e.walls, e.wall_contacts, e.table);
     benchmark::ClobberMemory();
   }
   common_counters(state, e);

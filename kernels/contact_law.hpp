@@ -48,7 +48,7 @@ struct HertzNormal {
   static constexpr bool kHasDamping = kDamped;
   // xi: overlap (m) > 0; xi_dot: d(xi)/dt (m/s); sqrt_reff: sqrt(R_eff) (m^0.5). Returns F_n >= 0
   // (N).
-  static inline double force(const PairParams& p, double xi, double xi_dot, double sqrt_reff) {
+  static HF_INLINE double force(const PairParams& p, double xi, double xi_dot, double sqrt_reff) {
     const double s = p.E_eff * sqrt_reff * std::sqrt(xi);
     const double fn = kDamped ? s * (xi + p.A * xi_dot) : s * xi;
     return fn > 0.0 ? fn : 0.0;
@@ -75,8 +75,8 @@ struct CundallStrack {
   // n: unit normal; v_t: tangential relative velocity (m/s); fn: clamped normal force (N);
   // dt: time step (s). Updates zeta (m) and state (ContactState); returns the tangential force
   // F_t (N) in the sense of f_0.
-  static inline Vec3 force(const PairParams& p, Vec3 n, Vec3 v_t, double fn, double dt, Vec3& zeta,
-                           std::uint8_t& state) {
+  static HF_INLINE Vec3 force(const PairParams& p, Vec3 n, Vec3 v_t, double fn, double dt,
+                              Vec3& zeta, std::uint8_t& state) {
     const double old_len2 = norm2(zeta);
     if (old_len2 > 0.0) {
       Vec3 zt = zeta - dot(zeta, n) * n;
@@ -102,8 +102,8 @@ struct CundallStrack {
 // No tangential force at all (frictionless grains): the kernel skips torques and history.
 struct Frictionless {
   static constexpr bool kHasFriction = false;
-  static inline Vec3 force(const PairParams&, Vec3, Vec3, double, double, Vec3&,
-                           std::uint8_t& state) {
+  static HF_INLINE Vec3 force(const PairParams&, Vec3, Vec3, double, double, Vec3&,
+                              std::uint8_t& state) {
     state = kSticking;
     return {};
   }
@@ -128,8 +128,8 @@ struct ContactForce {
 // v_rel: velocity of j's contact point relative to i's (m/s). zeta and state are the contact's
 // history (state kApart for a contact that starts now); both are updated.
 template <class Law>
-inline ContactForce contact_force(const PairParams& p, Vec3 n, double xi, Vec3 v_rel,
-                                  double sqrt_reff, double dt, Vec3& zeta, std::uint8_t& state) {
+HF_INLINE ContactForce contact_force(const PairParams& p, Vec3 n, double xi, Vec3 v_rel,
+                                     double sqrt_reff, double dt, Vec3& zeta, std::uint8_t& state) {
   const double vn = dot(v_rel, n);
   const double xi_dot = -vn;  // approaching (vn < 0) increases the overlap
   const double fn = Law::NormalLaw::force(p, xi, xi_dot, sqrt_reff);

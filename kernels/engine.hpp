@@ -3,12 +3,16 @@
 // made once at setup (a function pointer), so nothing inside the step dispatches at run time.
 #pragma once
 
+#include <omp.h>
+
 #include <cmath>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 #include <utility>
+#include <vector>
 
 #include "contact_law.hpp"
 #include "contact_table.hpp"
@@ -16,6 +20,7 @@
 #include "integrators.hpp"
 #include "neighbor.hpp"
 #include "particles.hpp"
+#include "schedule.hpp"
 #include "walls.hpp"
 
 namespace hf {
@@ -74,9 +79,7 @@ class Engine {
       settings.skin = particles.size() ? 0.2 * rsum / particles.size() : 1e-3;
     }
     neighbors.skin = settings.skin;
-    wall_contacts.resize(particles.size(), walls.count());
-    neighbors.build(particles, wall_contacts, table);
-    zero_forces(particles);
+    neighbors.build(particles, walls, wall_contacts, table);
     eval_forces_(*this, 0.0);  // outside a parallel region the kernels run serially
     const bool rot = settings.friction;
     for (std::size_t k = 0; k < particles.size(); ++k) {
@@ -86,25 +89,34 @@ class Engine {
   }
 
   // Re-attaches after a checkpoint restored the particles (in storage order), the neighbour
-  // list with its reference positions and histories, and the wall slots: nothing is rebuilt, so
-  // the run continues to the bit as if it had never stopped.
+  // list with its reference positions and histories, and the wall candidates: nothing is
+  // rebuilt, so the run continues to the bit as if it had never stopped.
   void resume() {
     select_step();
     neighbors.skin = settings.skin;
-    neighbors.order_blocks();
+    neighbors.derive_constants(particles);
   }
 
   // Forces the next step to rebuild (after grains were moved or added by hand).
   void invalidate_neighbors() { neighbors.invalidate(); }
 
-  void step() { step_fn_(*this); }
+  // Ends every contact history of the flagged grains (indexed by storage order) and forces a
+  // rebuild: for grains moved by hand.
+  void forget_grains(const std::vector<std::uint8_t>& moved) {
+    neighbors.forget_grains(moved, wall_contacts);
+    invalidate_neighbors();
+  }
 
+  void step() { run(1); }
+
+  // nsteps steps in one parallel region. Between calls the state is that after a whole step.
   void run(long nsteps) {
-    for (long s = 0; s < nsteps; ++s) step_fn_(*this);
+    if (nsteps > 0) run_fn_(*this, nsteps);
   }
 
   // Throws NumericalBlowup if the state is no longer physical. Cheap enough for every output.
-  void check_health() const;
+  void check_health() const { check_health(diagnostics()); }
+  void check_health(const Diagnostics& d) const;
 
   Diagnostics diagnostics() const;
 
@@ -126,70 +138,138 @@ class Engine {
   }
 
  private:
-  using StepFn = void (*)(Engine&);
+  using RunFn = void (*)(Engine&, long);
   using ForceFn = void (*)(Engine&, double);
-  StepFn step_fn_ = nullptr;
+  RunFn run_fn_ = nullptr;
   ForceFn eval_forces_ = nullptr;
+  StepSchedule schedule_;
+  // Per thread and step parity: did a grain of this thread move more than skin/2 (one cache
+  // line per thread, so flags of different threads never share one).
+  struct alignas(64) MovedFlag {
+    int v[2] = {0, 0};
+  };
+  std::vector<MovedFlag> moved_;
 
-  template <class Law>
+  template <class Law, class Mat>
   static void eval_forces(Engine& e, double dt) {
-    compute_pair_forces<Law>(e.particles, e.neighbors, e.params, dt);
-    compute_wall_forces<Law>(e.particles, e.walls, e.wall_contacts, e.params, dt);
+    const Mat mat = e.material_policy<Mat>();
+    compute_pair_forces<Law>(e.particles, e.neighbors, mat, dt);
+    compute_wall_forces<Law>(e.particles, e.walls, e.wall_contacts, mat, dt);
   }
 
-  // One step inside a single OpenMP parallel region: (1) predict, clear forces and check the
-  // skin in one pass; (2) rebuild the list if needed (one thread); (3) pair forces, colour by
-  // colour; (4) wall forces and correction per grain. Four barriers a step, no atomics.
-  template <class Law, Integrator kInt>
-  static void step_impl(Engine& e) {
+  template <class Mat>
+  Mat material_policy() const {
+    if constexpr (std::is_same_v<Mat, UniformMaterial>)
+      return UniformMaterial{params.get(0, 0)};
+    else
+      return MaterialTable{&params};
+  }
+
+  // Block costs for the schedule: pairs, grains and wall candidates, weighted by their measured
+  // relative costs in a flowing hopper.
+  void plan_schedule(int nthreads) {
+    const NeighborList& nl = neighbors;
+    std::vector<double> cost(nl.blocks());
+    for (int b = 0; b < nl.blocks(); ++b)
+      cost[b] = (nl.block_begin[b + 1] - nl.block_begin[b]) +
+                1.0 * (nl.layer_begin[b + 1] - nl.layer_begin[b]) +
+                1.0 * (wall_contacts.layer_begin[b + 1] - wall_contacts.layer_begin[b]);
+    schedule_.plan(cost, nthreads);
+    if (moved_.size() < std::size_t(nthreads)) moved_.resize(nthreads);
+  }
+
+  // Finishes layer L: each grain's total force (block sums, walls), the end of its step and, if
+  // another step follows, the start of that one with the skin check.
+  template <class Law, Integrator kInt, class Mat>
+  static void finish_layer(Engine& e, const Mat& mat, int L, bool next, int& moved) {
+    constexpr bool rot = Law::TangentialLaw::kHasFriction;
     ParticleArrays& P = e.particles;
     NeighborList& nl = e.neighbors;
     const double dt = e.settings.dt;
     const Vec3 g = e.settings.gravity;
-    constexpr bool rot = Law::TangentialLaw::kHasFriction;
-    const std::size_t n = P.size();
-    const bool have_ref = nl.ref_pos.size() == n;
     const double lim2 = 0.25 * nl.skin * nl.skin;
-    int over = have_ref ? 0 : 1;
-#pragma omp parallel if (n >= kParallelMin)
-    {
-#pragma omp for schedule(static) reduction(| : over)
-      for (std::size_t k = 0; k < n; ++k) {
-        if constexpr (kInt == Integrator::kGear) {
-          gear::predict_one(P.pos[k], P.vel[k], P.acc[k], P.jerk[k], P.snap[k], dt);
-          if (rot) gear::predict_one(P.rot[k], P.omega[k], P.alpha[k], P.ajerk[k], P.asnap[k], dt);
-        } else {
-          verlet::kick_drift_one(P, k, dt, rot);
-        }
-        P.force[k] = Vec3{};
-        P.torque[k] = Vec3{};
-        if (have_ref) over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
-      }
-#pragma omp single
-      if (over) nl.build(P, e.wall_contacts, e.table);
-      compute_pair_forces<Law>(P, nl, e.params, dt);
-#pragma omp for schedule(static)
-      for (std::size_t k = 0; k < n; ++k) {
-        wall_forces_one<Law>(P, e.walls, e.wall_contacts, e.params, dt, k);
-        if constexpr (kInt == Integrator::kGear) {
-          gear::correct_one(P.pos[k], P.vel[k], P.acc[k], P.jerk[k], P.snap[k],
-                            P.inv_mass[k] * P.force[k] + g, dt);
-          if (rot)
-            gear::correct_one(P.rot[k], P.omega[k], P.alpha[k], P.ajerk[k], P.asnap[k],
-                              P.inv_inertia[k] * P.torque[k], dt);
-        } else {
-          verlet::kick_one(P, k, dt, g, rot);
-        }
+    std::size_t c = e.wall_contacts.layer_begin[L];
+    const std::size_t c_end = e.wall_contacts.layer_begin[L + 1];
+    int over = 0;
+    for (std::size_t k = nl.layer_begin[L]; k < nl.layer_begin[L + 1]; ++k) {
+      grain_force<Law>(P, nl, e.walls, e.wall_contacts, mat, dt, k, c, c_end, P.force[k],
+                       P.torque[k]);
+      end_step<kInt, rot>(P, k, dt, g);
+      if (next) {
+        begin_step<kInt, rot>(P, k, dt);
+        over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
       }
     }
-    ++e.step_count;
+    moved |= over;
+  }
+
+  // nsteps steps in one parallel region: the first step starts with a prediction pass; each
+  // step then rebuilds the list if a grain moved too far, and runs the blocks and layer finishes
+  // through the schedule (which also starts the next step); one barrier ends each step.
+  template <class Law, Integrator kInt, class Mat>
+  static void run_impl(Engine& e, long nsteps) {
+    constexpr bool rot = Law::TangentialLaw::kHasFriction;
+    ParticleArrays& P = e.particles;
+    NeighborList& nl = e.neighbors;
+    const double dt = e.settings.dt;
+    const std::size_t n = P.size();
+    const Mat mat = e.material_policy<Mat>();
+    const bool have_ref = nl.ref_pos.size() == n;
+    const double lim2 = 0.25 * nl.skin * nl.skin;
+#pragma omp parallel if (n >= kParallelMin)
+    {
+      const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
+#pragma omp single
+      if (e.moved_.size() < std::size_t(nt)) e.moved_.resize(nt);
+      int over = have_ref ? 0 : 1;
+#pragma omp for schedule(static)
+      for (std::size_t k = 0; k < n; ++k) {
+        begin_step<kInt, rot>(P, k, dt);
+        if (have_ref) over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
+      }
+      e.moved_[tid].v[0] = over;
+      if (tid == 0 && e.schedule_.threads() == nt) e.schedule_.reset_claims(0);  // step 0's
+#pragma omp barrier
+      for (long s = 0; s < nsteps; ++s) {
+        const int par = static_cast<int>(s & 1);
+        int rebuild = 0;
+        for (int t = 0; t < nt; ++t) rebuild |= e.moved_[t].v[par];
+        if (rebuild) nl.build(P, e.walls, e.wall_contacts, e.table);
+        if (rebuild || e.schedule_.threads() != nt || e.schedule_.blocks() != nl.blocks()) {
+#pragma omp barrier
+#pragma omp single
+          e.plan_schedule(nt);
+        } else if (tid == 0) {
+          e.schedule_.reset_claims(par ^ 1);  // used at step s + 1, after this step's barrier
+        }
+        const bool next = s + 1 < nsteps;
+        int moved = 0;
+        for (int b; (b = e.schedule_.claim(par, tid)) >= 0;) {
+          pair_block<Law>(P, nl, mat, dt, b);
+          if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, moved);
+          if (b + 1 < nl.blocks() && e.schedule_.arrive(b + 1))
+            finish_layer<Law, kInt>(e, mat, b + 1, next, moved);
+        }
+        e.moved_[tid].v[par ^ 1] = moved;
+#pragma omp barrier
+      }
+    }
+    e.step_count += nsteps;
   }
 
   template <class Law>
   void select_for_law() {
-    eval_forces_ = &eval_forces<Law>;
-    step_fn_ = settings.integrator == Integrator::kGear ? &step_impl<Law, Integrator::kGear>
-                                                        : &step_impl<Law, Integrator::kVerlet>;
+    if (params.materials() <= 1) {
+      eval_forces_ = &eval_forces<Law, UniformMaterial>;
+      run_fn_ = settings.integrator == Integrator::kGear
+                    ? &run_impl<Law, Integrator::kGear, UniformMaterial>
+                    : &run_impl<Law, Integrator::kVerlet, UniformMaterial>;
+    } else {
+      eval_forces_ = &eval_forces<Law, MaterialTable>;
+      run_fn_ = settings.integrator == Integrator::kGear
+                    ? &run_impl<Law, Integrator::kGear, MaterialTable>
+                    : &run_impl<Law, Integrator::kVerlet, MaterialTable>;
+    }
   }
 
   void select_step() {
@@ -229,20 +309,22 @@ inline Diagnostics Engine::diagnostics() const {
     d.max_overlap = std::max(d.max_overlap, xi);
     d.max_overlap_rel = std::max(d.max_overlap_rel, xi / std::min(P.radius[i], P.radius[j]));
   }
-  for (std::size_t k = 0; k < P.size(); ++k)
-    for (int w = 0; w < walls.count(); ++w) {
-      if (!walls.enabled(w)) continue;
-      const double xi = P.radius[k] - walls.gap(w, P.pos[k]).d;
-      if (xi <= 0) continue;
-      ++d.wall_contacts;
-      const PairParams& pp = params.get(P.material[k], walls.material(w));
-      d.elastic += HertzNormal<false>::energy(pp, xi, std::sqrt(P.radius[k]));
-      const std::size_t slot = k * walls.count() + w;
-      if (slot < wall_contacts.zeta.size())
-        d.elastic += 0.5 * pp.k_t * norm2(wall_contacts.zeta[slot]);
-      d.max_overlap = std::max(d.max_overlap, xi);
-      d.max_overlap_rel = std::max(d.max_overlap_rel, xi / P.radius[k]);
-    }
+  // Only wall candidates can touch a wall (neighbor.hpp); the margin of a whole skin covers the
+  // corrected positions seen here as well as the predicted ones the step uses.
+  const WallContacts& W = wall_contacts;
+  for (std::size_t c = 0; c < W.size(); ++c) {
+    const std::size_t k = W.grain[c];
+    const int w = W.wall[c];
+    if (!walls.enabled(w)) continue;
+    const double xi = P.radius[k] - walls.gap(w, P.pos[k]).d;
+    if (xi <= 0) continue;
+    ++d.wall_contacts;
+    const PairParams& pp = params.get(P.material[k], walls.material(w));
+    d.elastic += HertzNormal<false>::energy(pp, xi, std::sqrt(P.radius[k]));
+    d.elastic += 0.5 * pp.k_t * norm2(W.zeta[c]);
+    d.max_overlap = std::max(d.max_overlap, xi);
+    d.max_overlap_rel = std::max(d.max_overlap_rel, xi / P.radius[k]);
+  }
   return d;
 }
 
@@ -258,7 +340,7 @@ inline double Engine::hertz_contact_time(double v) const {
   return 3.2181 * std::pow(m_eff * m_eff / (r_eff * E * E * std::max(v, 1e-3)), 0.2);
 }
 
-inline void Engine::check_health() const {
+inline void Engine::check_health(const Diagnostics& d) const {
   const ParticleArrays& P = particles;
   double vmax = 0, rmin = 1e300;
   std::size_t bad = P.size();
@@ -271,7 +353,7 @@ inline void Engine::check_health() const {
     vmax = std::max(vmax, v);
     rmin = std::min(rmin, P.radius[k]);
   }
-  const double worst = bad == P.size() ? diagnostics().max_overlap_rel : 0.0;
+  const double worst = bad == P.size() ? d.max_overlap_rel : 0.0;
   // A grain that moves more than a tenth of the smallest radius in one step can pass through
   // contacts: no integrator is meaningful then.
   const bool too_fast = bad == P.size() && vmax * settings.dt > 0.1 * rmin;

@@ -1,5 +1,12 @@
-// Force kernels: free functions over the SoA arrays, templated on the contact law so that
-// disabled physics (damping, friction) costs nothing. No virtual calls, no allocation, no locks.
+// Force kernels: free functions over the SoA arrays, templated on the contact law (so disabled
+// physics, damping or friction, costs nothing) and on how pair parameters are found (one material:
+// constants; several: a table lookup). No virtual calls, no allocation, no locks, no atomics.
+//
+// A pair block adds each contact's force and torque into the two grains' accumulators (see
+// neighbor.hpp: the up-side sum of the grain's own block, the down-side sum of the block below).
+// grain_force() then adds a grain's two sums and its wall contacts. Both are shared by the step
+// and by compute_pair_forces / compute_wall_forces, so every path evaluates the same expressions
+// in the same order.
 #pragma once
 
 #include <cmath>
@@ -11,97 +18,143 @@
 
 namespace hf {
 
-// Grain-grain contacts over the Verlet list, thread-coloured (see neighbor.hpp).
-template <class Law>
-void compute_pair_forces(ParticleArrays& P, NeighborList& nl, const ParamTable& params, double dt) {
+// Pair parameters when every grain is of one material: a constant, no per-pair lookup.
+struct UniformMaterial {
+  PairParams p;
+  const PairParams& pair(std::uint8_t, std::uint8_t) const { return p; }
+};
+// Several materials: the dense table.
+struct MaterialTable {
+  const ParamTable* t;
+  const PairParams& pair(std::uint8_t a, std::uint8_t b) const { return t->get(a, b); }
+};
+
+// Grain-grain contacts of block b (pairs with the lower grain in layer b).
+template <class Law, class Mat>
+inline void pair_block(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt, int b) {
+  constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
   const Pair* pairs = nl.pairs.data();
+  const double* sqrt_reff = nl.sqrt_reff.data();
   Vec3* zeta = nl.zeta.data();
   std::uint8_t* touching = nl.touching.data();
-  const std::uint32_t* begin = nl.block_begin.data();
-  const std::uint32_t* order = nl.block_order.data();
   const Vec3* pos = P.pos.data();
   const Vec3* vel = P.vel.data();
   const Vec3* omega = P.omega.data();
   const double* radius = P.radius.data();
-  const std::uint8_t* mat = P.material.data();
-  Vec3* force = P.force.data();
-  Vec3* torque = P.torque.data();
-  // Orphaned worksharing: inside the engine's per-step parallel region the blocks of a colour are
-  // shared among the threads (the implicit barrier separates the colours); called outside any
-  // parallel region it runs serially.
-  for (int colour = 0; colour < 2; ++colour) {
-    const int q0 = static_cast<int>(nl.colour_start[colour]);
-    const int q1 = static_cast<int>(nl.colour_start[colour + 1]);
-#pragma omp for schedule(dynamic, 1)
-    for (int q = q0; q < q1; ++q) {
-      const std::uint32_t b = order[q];
-      for (std::uint32_t p = begin[b]; p < begin[b + 1]; ++p) {
-        const std::uint32_t i = pairs[p].i, j = pairs[p].j;
-        const Vec3 dx = pos[j] - pos[i];
-        const double d2 = norm2(dx), rsum = radius[i] + radius[j];
-        if (d2 >= rsum * rsum) {
-          if (touching[p]) {  // the contact has ended: its history goes with it
-            touching[p] = 0;
-            zeta[p] = Vec3{};
-          }
-          continue;
-        }
-        const double d = std::sqrt(d2);
-        const Vec3 n = (1.0 / d) * dx;
-        const double xi = rsum - d;
-        const double ai = radius[i] - 0.5 * xi, aj = radius[j] - 0.5 * xi;
-        const double reff = radius[i] * radius[j] / rsum;
-        Vec3 v_rel = vel[j] - vel[i];
-        if constexpr (Law::TangentialLaw::kHasFriction)
-          v_rel -= cross(ai * omega[i] + aj * omega[j], n);
-        const ContactForce c = contact_force<Law>(params.get(mat[i], mat[j]), n, xi, v_rel,
-                                                  std::sqrt(reff), dt, zeta[p], touching[p]);
-        force[j] += c.force;
-        force[i] -= c.force;
-        if constexpr (Law::TangentialLaw::kHasFriction) {
-          const Vec3 t = cross(n, c.ft);
-          torque[i] -= ai * t;
-          torque[j] -= aj * t;
-        }
-      }
-    }
-  }
-}
-
-// Grain-wall contacts of grain k: each grain owns its wall slots, so grains are independent and
-// need no colouring. R_eff is the grain's radius; the wall is static.
-template <class Law>
-inline void wall_forces_one(ParticleArrays& P, const WallSet& walls, WallContacts& W,
-                            const ParamTable& params, double dt, std::size_t k) {
-  const int nw = walls.count();
-  const double r = P.radius[k];
-  for (int w = 0; w < nw; ++w) {
-    const std::size_t slot = k * nw + w;
-    const WallGap g = walls.enabled(w) ? walls.gap(w, P.pos[k]) : WallGap{{}, r};
-    if (g.d >= r) {
-      if (W.touching[slot]) {  // contact ended
-        W.touching[slot] = 0;
-        W.zeta[slot] = Vec3{};
+  const std::uint8_t* material = P.material.data();
+  Vec3* acc_f = nl.acc.force.data();
+  Vec3* acc_t = nl.acc.torque.data();
+  const std::size_t n = P.size();
+  // j at or above `split` lies in the next layer: its sum from this block is its down-side one.
+  const std::uint32_t split = nl.layer_begin[b + 1];
+  for (std::uint32_t p = nl.block_begin[b]; p < nl.block_begin[b + 1]; ++p) {
+    const std::uint32_t i = pairs[p].i, j = pairs[p].j;
+    const Vec3 dx = pos[j] - pos[i];
+    const double d2 = norm2(dx), rsum = radius[i] + radius[j];
+    if (d2 >= rsum * rsum) {
+      if (touching[p]) {  // the contact has ended: its history goes with it
+        touching[p] = kApart;
+        zeta[p] = Vec3{};
       }
       continue;
     }
-    const double xi = r - g.d, a = r - xi;
-    Vec3 v_rel = -P.vel[k];
-    if constexpr (Law::TangentialLaw::kHasFriction) v_rel -= cross(a * P.omega[k], g.n);
-    const ContactForce c =
-        contact_force<Law>(params.get(P.material[k], walls.material(w)), g.n, xi, v_rel,
-                           std::sqrt(r), dt, W.zeta[slot], W.touching[slot]);
-    P.force[k] -= c.force;
-    if constexpr (Law::TangentialLaw::kHasFriction) P.torque[k] -= a * cross(g.n, c.ft);
+    const double d = std::sqrt(d2);
+    const Vec3 nrm = (1.0 / d) * dx;
+    const double xi = rsum - d;
+    const double ai = radius[i] - 0.5 * xi, aj = radius[j] - 0.5 * xi;
+    Vec3 v_rel = vel[j] - vel[i];
+    if constexpr (kFriction) v_rel -= cross(ai * omega[i] + aj * omega[j], nrm);
+    const ContactForce c = contact_force<Law>(mat.pair(material[i], material[j]), nrm, xi, v_rel,
+                                              sqrt_reff[p], dt, zeta[p], touching[p]);
+    const std::size_t js = j + (j >= split ? n : 0);
+    acc_f[js] += c.force;
+    acc_f[i] -= c.force;
+    if constexpr (kFriction) {
+      const Vec3 t = cross(nrm, c.ft);
+      acc_t[i] -= ai * t;
+      acc_t[js] -= aj * t;
+    }
   }
 }
 
+// Contact of grain k with wall candidate c; subtracts the wall's force and torque on the grain
+// from F and T. R_eff is the grain's radius; the wall is static.
+template <class Law, class Mat>
+HF_INLINE void wall_contact(const ParticleArrays& P, const WallSet& walls, WallContacts& W,
+                            const Mat& mat, double dt, std::size_t c, Vec3& F, Vec3& T) {
+  const std::uint32_t k = W.grain[c];
+  const int w = W.wall[c];
+  const double r = P.radius[k];
+  const WallGap g = walls.enabled(w) ? walls.gap(w, P.pos[k]) : WallGap{{}, r};
+  if (g.d >= r) {
+    if (W.touching[c]) {  // contact ended
+      W.touching[c] = kApart;
+      W.zeta[c] = Vec3{};
+    }
+    return;
+  }
+  const double xi = r - g.d, a = r - xi;
+  Vec3 v_rel = -P.vel[k];
+  if constexpr (Law::TangentialLaw::kHasFriction) v_rel -= cross(a * P.omega[k], g.n);
+  const ContactForce cf =
+      contact_force<Law>(mat.pair(P.material[k], static_cast<std::uint8_t>(walls.material(w))), g.n,
+                         xi, v_rel, std::sqrt(r), dt, W.zeta[c], W.touching[c]);
+  F -= cf.force;
+  if constexpr (Law::TangentialLaw::kHasFriction) T -= a * cross(g.n, cf.ft);
+}
+
+// Total force and torque on grain k: its two block sums (cleared for the next step) and then its
+// wall contacts, candidates [c, c_end) of the wall list with grain index k; advances c past them.
+template <class Law, class Mat>
+HF_INLINE void grain_force(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
+                           WallContacts& W, const Mat& mat, double dt, std::size_t k,
+                           std::size_t& c, std::size_t c_end, Vec3& F, Vec3& T) {
+  const std::size_t n = P.size();
+  Vec3* acc_f = nl.acc.force.data();
+  Vec3* acc_t = nl.acc.torque.data();
+  F = acc_f[k] + acc_f[n + k];
+  T = acc_t[k] + acc_t[n + k];
+  acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3{};
+  for (; c < c_end && W.grain[c] == k; ++c) wall_contact<Law>(P, walls, W, mat, dt, c, F, T);
+}
+
+// Every grain-grain contact (all blocks), then each grain's sum into P.force and P.torque
+// (overwritten). Orphaned worksharing: inside a parallel region the blocks are shared, outside
+// it runs serially.
+template <class Law, class Mat>
+void compute_pair_forces(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt) {
+  const int nb = nl.blocks();
+#pragma omp for schedule(dynamic, 1)
+  for (int b = 0; b < nb; ++b) pair_block<Law>(P, nl, mat, dt, b);
+  const std::size_t n = P.size();
+  Vec3* acc_f = nl.acc.force.data();
+  Vec3* acc_t = nl.acc.torque.data();
+#pragma omp for schedule(static)
+  for (std::size_t k = 0; k < n; ++k) {
+    P.force[k] = acc_f[k] + acc_f[n + k];
+    P.torque[k] = acc_t[k] + acc_t[n + k];
+    acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3{};
+  }
+}
+template <class Law>
+void compute_pair_forces(ParticleArrays& P, NeighborList& nl, const ParamTable& params, double dt) {
+  compute_pair_forces<Law>(P, nl, MaterialTable{&params}, dt);
+}
+
+// Every wall candidate's contact, subtracted from P.force and P.torque (after the pair forces).
+template <class Law, class Mat>
+void compute_wall_forces(ParticleArrays& P, const WallSet& walls, WallContacts& W, const Mat& mat,
+                         double dt) {
+  const int nl = static_cast<int>(W.layer_begin.size()) - 1;
+#pragma omp for schedule(dynamic, 1)
+  for (int L = 0; L < nl; ++L)
+    for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
+      wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);
+}
 template <class Law>
 void compute_wall_forces(ParticleArrays& P, const WallSet& walls, WallContacts& W,
                          const ParamTable& params, double dt) {
-  const std::size_t n = P.size();
-#pragma omp for schedule(static)
-  for (std::size_t k = 0; k < n; ++k) wall_forces_one<Law>(P, walls, W, params, dt, k);
+  compute_wall_forces<Law>(P, walls, W, MaterialTable{&params}, dt);
 }
 
 }  // namespace hf

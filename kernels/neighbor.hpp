@@ -1,15 +1,30 @@
 // Neighbour search: a cell grid builds a Verlet list with a skin; the list is rebuilt only when
 // some grain has moved more than half the skin since the last build. At each build the grains are
-// re-sorted along a Morton curve and every contact history is carried across through the
-// ContactTable (keyed by persistent ids), so the re-sort loses nothing.
+// re-sorted and every contact history is carried across through the ContactTable (keyed by
+// persistent ids), so the re-sort loses nothing.
 //
-// Thread colouring: space is cut into slabs along the longest axis, each at least one cutoff
-// thick, so a pair spans at most two adjacent slabs. Pair (i, j) belongs to block
-// min(slab_i, slab_j); block b touches only grains of slabs b and b+1, so blocks of equal parity
-// (colour) share no grain and run in parallel without atomics. Every grain receives its
-// contributions in the same order (colour 0, then colour 1, each block in list order) whatever
-// the thread count, so 1 and N threads agree to the bit.
+// Layers. Space is cut into layers along the longest axis, each at least one cutoff thick, and
+// the grains are stored layer by layer (within a layer cell by cell along a 2-D Morton curve,
+// within a cell by id). A pair spans at most two adjacent layers. Block b holds the pairs (i, j),
+// i < j, whose lower grain i lies in layer b (so j lies in layer b or b + 1), sorted by (i, j).
+// Every grain therefore receives contributions from exactly two blocks: its own layer's block
+// ("up" side) and the block below ("down" side, from layer b - 1). The kernel keeps the two sums
+// apart (ForceAccumulators) and adds them at the end, so the result does not depend on which
+// thread ran which block or in which order: 1 and N threads agree to the bit, and no two blocks
+// ever write the same accumulator, so blocks run in parallel without atomics or colouring.
+// Because layers are contiguous in memory, two threads working on different layers share at most
+// the cache line at a layer boundary.
+//
+// Wall candidates. At each build every grain within radius + skin of an enabled wall is listed
+// with that wall; grains move at most skin/2 between builds and a wall's distance function is
+// 1-Lipschitz, so no other grain can touch a wall before the next build. Wall contacts are
+// evaluated only for candidates.
+//
+// The build is orphaned worksharing: called by every thread of a parallel region the threads
+// share it; called outside one it runs serially. Its result depends on the state only.
 #pragma once
+
+#include <omp.h>
 
 #include <algorithm>
 #include <cmath>
@@ -19,6 +34,7 @@
 #include "contact_table.hpp"
 #include "particles.hpp"
 #include "vec3.hpp"
+#include "walls.hpp"
 
 namespace hf {
 
@@ -26,20 +42,39 @@ struct Pair {
   std::uint32_t i, j;
 };
 
-// Tangential springs of grain-wall contacts, one slot per (grain index, wall).
+// Grain-wall contact candidates with their springs, sorted by (grain, wall).
 struct WallContacts {
-  int walls = 0;
-  std::vector<Vec3> zeta;
-  std::vector<std::uint8_t> touching;
-  void resize(std::size_t n, int nwalls) {
-    walls = nwalls;
-    zeta.assign(n * nwalls, Vec3{});
-    touching.assign(n * nwalls, 0);
-  }
+  std::vector<std::uint32_t> grain;        // storage index
+  std::vector<std::uint16_t> wall;         // index into the WallSet
+  std::vector<Vec3> zeta;                  // m, tangential spring
+  std::vector<std::uint8_t> touching;      // ContactState
+  std::vector<std::uint32_t> layer_begin;  // candidates of layer L: [layer_begin[L], [L + 1])
+
+  std::size_t size() const { return grain.size(); }
   std::size_t active() const {
     std::size_t c = 0;
     for (auto t : touching) c += t != kApart;
     return c;
+  }
+  // Index of the candidate (grain k, wall w), or -1 if the grain is not a candidate there.
+  std::ptrdiff_t find(std::uint32_t k, int w) const {
+    auto it = std::lower_bound(grain.begin(), grain.end(), k);
+    for (; it != grain.end() && *it == k; ++it) {
+      const auto c = it - grain.begin();
+      if (wall[c] == w) return c;
+    }
+    return -1;
+  }
+};
+
+// Per-grain force and torque sums of the two blocks a grain belongs to: index k holds the sum
+// from the grain's own layer's block, index n + k the sum from the block below. Zero between
+// steps (whoever reads a sum clears it).
+struct ForceAccumulators {
+  std::vector<Vec3> force, torque;  // 2n each, N and N m
+  void resize(std::size_t n) {
+    force.assign(2 * n, Vec3{});
+    torque.assign(2 * n, Vec3{});
   }
 };
 
@@ -48,39 +83,24 @@ class NeighborList {
   double skin = 0;  // m
 
   // Pairs in block order; zeta/touching hold each pair's history while the list lives
-  // (touching is a ContactState: apart, sticking or sliding).
+  // (touching is a ContactState: apart, sticking or sliding). sqrt_reff is the pair's
+  // sqrt(r_i r_j / (r_i + r_j)) (m^0.5), a constant of the list.
   std::vector<Pair> pairs;
+  std::vector<double> sqrt_reff;
   std::vector<Vec3> zeta;
   std::vector<std::uint8_t> touching;
-  std::vector<std::uint32_t> block_begin;  // blocks()+1 offsets into pairs
+  std::vector<std::uint32_t> block_begin;  // layers() + 1 offsets into pairs
+  std::vector<std::uint32_t> layer_begin;  // layers() + 1 offsets into the particle arrays
+  std::vector<Vec3> ref_pos;               // positions at the last build (m)
+  ForceAccumulators acc;
   long rebuilds = 0;
-  std::vector<Vec3> ref_pos;  // positions at the last build (m)
 
   // The next needs_rebuild() answers true (after grains were moved or added by hand).
   void invalidate() { ref_pos.clear(); }
 
-  int blocks() const { return static_cast<int>(block_begin.size()) - 1; }
+  int layers() const { return layer_begin.empty() ? 0 : static_cast<int>(layer_begin.size()) - 1; }
+  int blocks() const { return layers(); }
 
-  // Blocks of colour c are block_order[colour_start[c] .. colour_start[c + 1]), largest first, so
-  // the dynamic schedule hands out the big blocks early and the threads finish together (a cone
-  // is wide at the top: its slabs differ fifty-fold). A grain lies in at most one block of each
-  // colour, so the order within a colour changes no sum: results stay bit-identical.
-  std::vector<std::uint32_t> block_order;
-  std::uint32_t colour_start[3] = {0, 0, 0};
-
-  // Derives block_order from block_begin (after a build, or after a checkpoint restored it).
-  void order_blocks() {
-    const int nb = blocks();
-    block_order.clear();
-    for (int c = 0; c < 2; ++c) {
-      colour_start[c] = static_cast<std::uint32_t>(block_order.size());
-      for (int b = c; b < nb; b += 2) block_order.push_back(static_cast<std::uint32_t>(b));
-      auto size = [&](std::uint32_t b) { return block_begin[b + 1] - block_begin[b]; };
-      std::stable_sort(block_order.begin() + colour_start[c], block_order.end(),
-                       [&](std::uint32_t a, std::uint32_t b) { return size(a) > size(b); });
-    }
-    colour_start[2] = static_cast<std::uint32_t>(block_order.size());
-  }
   std::size_t active_contacts() const {
     std::size_t c = 0;
     for (auto t : touching) c += t != kApart;
@@ -92,10 +112,9 @@ class NeighborList {
     const std::size_t n = P.size();
     if (ref_pos.size() != n) return true;
     const double lim2 = 0.25 * skin * skin;
-    int over = 0;
-#pragma omp parallel for schedule(static) reduction(| : over)
-    for (std::size_t k = 0; k < n; ++k) over |= norm2(P.pos[k] - ref_pos[k]) > lim2 ? 1 : 0;
-    return over != 0;
+    for (std::size_t k = 0; k < n; ++k)
+      if (norm2(P.pos[k] - ref_pos[k]) > lim2) return true;
+    return false;
   }
 
   // Histories of every touching contact, keyed by persistent ids. The table is refilled from the
@@ -112,193 +131,279 @@ class NeighborList {
       else
         T.insert(pair_key(b, a), -zeta[p], touching[p]);
     }
-    // Grains added by hand since the last build have no wall slots yet (hence no wall contacts).
-    const std::size_t slotted = W.walls > 0 ? std::min(P.size(), W.touching.size() / W.walls) : 0;
-    for (std::size_t k = 0; k < slotted; ++k)
-      for (int w = 0; w < W.walls; ++w)
-        if (W.touching[k * W.walls + w])
-          T.insert(pair_key(P.id[k], kWallKeyBase + w), W.zeta[k * W.walls + w],
-                   W.touching[k * W.walls + w]);
+    for (std::size_t c = 0; c < W.size(); ++c)
+      if (W.touching[c])
+        T.insert(pair_key(P.id[W.grain[c]], kWallKeyBase + W.wall[c]), W.zeta[c], W.touching[c]);
   }
 
-  // Restores histories from the table into the (new) list and the wall slots.
+  // Restores histories from the table into the (new) list and wall candidates. Read-only on the
+  // table, so the threads share it.
   void load_histories(const ParticleArrays& P, WallContacts& W, const ContactTable& T) {
-    zeta.assign(pairs.size(), Vec3{});
-    touching.assign(pairs.size(), 0);
-    for (std::size_t p = 0; p < pairs.size(); ++p) {
+    const std::size_t np = pairs.size(), nw = W.size();
+#pragma omp for schedule(static) nowait
+    for (std::size_t p = 0; p < np; ++p) {
       const auto a = P.id[pairs[p].i], b = P.id[pairs[p].j];
       const ContactHistory* h = a < b ? T.find(pair_key(a, b)) : T.find(pair_key(b, a));
-      if (!h) continue;
-      zeta[p] = a < b ? h->zeta : -h->zeta;
-      touching[p] = h->state;
+      zeta[p] = h ? (a < b ? h->zeta : -h->zeta) : Vec3{};
+      touching[p] = h ? h->state : std::uint8_t{kApart};
     }
-    W.resize(P.size(), W.walls);
-    for (std::size_t k = 0; k < P.size(); ++k)
-      for (int w = 0; w < W.walls; ++w)
-        if (const ContactHistory* h = T.find(pair_key(P.id[k], kWallKeyBase + w))) {
-          W.zeta[k * W.walls + w] = h->zeta;
-          W.touching[k * W.walls + w] = h->state;
-        }
+#pragma omp for schedule(static)
+    for (std::size_t c = 0; c < nw; ++c) {
+      const ContactHistory* h = T.find(pair_key(P.id[W.grain[c]], kWallKeyBase + W.wall[c]));
+      W.zeta[c] = h ? h->zeta : Vec3{};
+      W.touching[c] = h ? h->state : std::uint8_t{kApart};
+    }
   }
 
-  // Full rebuild: save histories, Morton re-sort, bin, list pairs by block, restore histories.
-  void build(ParticleArrays& P, WallContacts& W, ContactTable& T) {
-    ++rebuilds;
-    // Histories come from the live list. Only a list never built takes T as it stands (a table
-    // filled by hand); a built list without contacts must still empty T, or the spring of a
-    // contact that has ended would come back at the next touch.
-    if (built_ || !pairs.empty() || W.active() > 0) save_histories(P, W, T);
-    const std::size_t n = P.size();
-    double rmax = 0;
-    for (double r : P.radius) rmax = std::max(rmax, r);
-    const double cutoff = 2.0 * rmax + skin;
-    lo_ = hi_ = n ? P.pos[0] : Vec3{};
-    for (const Vec3& x : P.pos) {
-      lo_ = {std::min(lo_.x, x.x), std::min(lo_.y, x.y), std::min(lo_.z, x.z)};
-      hi_ = {std::max(hi_.x, x.x), std::max(hi_.y, x.y), std::max(hi_.z, x.z)};
-    }
-    // Cells at least one cutoff wide; grown if a stray grain would make the grid huge.
-    cell_ = cutoff;
-    auto dims = [&](double c) {
-      nx_ = 1 + static_cast<int>((hi_.x - lo_.x) / c);
-      ny_ = 1 + static_cast<int>((hi_.y - lo_.y) / c);
-      nz_ = 1 + static_cast<int>((hi_.z - lo_.z) / c);
-      return static_cast<double>(nx_) * ny_ * nz_;
-    };
-    while (dims(cell_) > 8.0 * static_cast<double>(n) + 64.0) cell_ *= 1.5;
+  // Recomputes the list's per-pair constants from the radii (after a checkpoint restored the
+  // list), by the same expression as the build, so they are bit-identical.
+  void derive_constants(const ParticleArrays& P) {
+    sqrt_reff.resize(pairs.size());
+    for (std::size_t p = 0; p < pairs.size(); ++p) sqrt_reff[p] = pair_sqrt_reff(P, pairs[p]);
+    acc.resize(P.size());
+  }
 
-    morton_sort(P);
-    ref_pos = P.pos;
-    bin(P);
-    make_slabs(P, cutoff);
-    list_pairs(P);
+  // Ends the histories of every contact of the flagged grains (grains moved by hand).
+  void forget_grains(const std::vector<std::uint8_t>& moved, WallContacts& W) {
+    for (std::size_t p = 0; p < pairs.size(); ++p)
+      if (moved[pairs[p].i] || moved[pairs[p].j]) {
+        touching[p] = kApart;
+        zeta[p] = Vec3{};
+      }
+    for (std::size_t c = 0; c < W.size(); ++c)
+      if (moved[W.grain[c]]) {
+        W.touching[c] = kApart;
+        W.zeta[c] = Vec3{};
+      }
+  }
+
+  // Full rebuild: save histories, re-sort by layer and cell, list pairs by block and wall
+  // candidates by layer, restore histories. All threads of the region must call it.
+  void build(ParticleArrays& P, const WallSet& walls, WallContacts& W, ContactTable& T) {
+    const std::size_t n = P.size();
+#pragma omp single
+    {
+      ++rebuilds;
+      // Histories come from the live list. Only a list never built takes T as it stands (a table
+      // filled by hand); a built list without contacts must still empty T, or the spring of a
+      // contact that has ended would come back at the next touch.
+      if (built_ || !pairs.empty() || W.active() > 0) save_histories(P, W, T);
+      make_grid(P);
+      cell_key_.resize(n);
+    }
+#pragma omp for schedule(static)
+    for (std::size_t k = 0; k < n; ++k) cell_key_[k] = cell_index(P.pos[k]);
+#pragma omp single
+    sort_by_cell(P);
+    P.permute(order_);
+#pragma omp single
+    {
+      ref_pos.resize(n);
+      acc.resize(n);
+      layer_begin.resize(nlayers_ + 1);
+      for (int L = 0; L <= nlayers_; ++L) layer_begin[L] = cell_start_[std::size_t(L) * nuv_];
+      if (layer_pairs_.size() < std::size_t(nlayers_)) layer_pairs_.resize(nlayers_);
+      if (layer_walls_.size() < std::size_t(nlayers_)) layer_walls_.resize(nlayers_);
+      if (scratch_.size() < std::size_t(omp_get_num_threads()))
+        scratch_.resize(omp_get_num_threads());
+    }
+#pragma omp for schedule(static) nowait
+    for (std::size_t k = 0; k < n; ++k) ref_pos[k] = P.pos[k];
+#pragma omp for schedule(dynamic, 1)
+    for (int L = 0; L < nlayers_; ++L) {
+      list_layer_pairs(P, L, scratch_[omp_get_thread_num()]);
+      list_layer_walls(P, walls, L);
+    }
+#pragma omp single
+    {
+      block_begin.resize(nlayers_ + 1);
+      W.layer_begin.resize(nlayers_ + 1);
+      block_begin[0] = W.layer_begin[0] = 0;
+      for (int L = 0; L < nlayers_; ++L) {
+        block_begin[L + 1] = block_begin[L] + static_cast<std::uint32_t>(layer_pairs_[L].size());
+        W.layer_begin[L + 1] =
+            W.layer_begin[L] + static_cast<std::uint32_t>(layer_walls_[L].size());
+      }
+      pairs.resize(block_begin[nlayers_]);
+      sqrt_reff.resize(pairs.size());
+      zeta.resize(pairs.size());
+      touching.resize(pairs.size());
+      const std::size_t nw = W.layer_begin[nlayers_];
+      W.grain.resize(nw);
+      W.wall.resize(nw);
+      W.zeta.resize(nw);
+      W.touching.resize(nw);
+    }
+#pragma omp for schedule(dynamic, 1)
+    for (int L = 0; L < nlayers_; ++L) {
+      std::uint32_t p = block_begin[L];
+      for (const Pair& q : layer_pairs_[L]) {
+        pairs[p] = q;
+        sqrt_reff[p++] = pair_sqrt_reff(P, q);
+      }
+      std::uint32_t c = W.layer_begin[L];
+      for (const WallCandidate& q : layer_walls_[L]) {
+        W.grain[c] = q.grain;
+        W.wall[c++] = q.wall;
+      }
+    }
     load_histories(P, W, T);
+#pragma omp single
     built_ = true;
   }
 
+  // The same expression everywhere, so a constant derived again is the same double.
+  static double pair_sqrt_reff(const ParticleArrays& P, Pair q) {
+    const double ri = P.radius[q.i], rj = P.radius[q.j];
+    return std::sqrt(ri * rj / (ri + rj));
+  }
+
  private:
-  static std::uint64_t spread_bits(std::uint64_t v) {  // 21 bits -> every third bit
-    v &= 0x1fffff;
-    v = (v | v << 32) & 0x1f00000000ffffull;
-    v = (v | v << 16) & 0x1f0000ff0000ffull;
-    v = (v | v << 8) & 0x100f00f00f00f00full;
-    v = (v | v << 4) & 0x10c30c30c30c30c3ull;
-    v = (v | v << 2) & 0x1249249249249249ull;
+  struct WallCandidate {
+    std::uint32_t grain;
+    std::uint16_t wall;
+  };
+
+  static std::uint32_t spread_bits2(std::uint32_t v) {  // 16 bits -> every second bit
+    v &= 0xffff;
+    v = (v | v << 8) & 0x00ff00ffu;
+    v = (v | v << 4) & 0x0f0f0f0fu;
+    v = (v | v << 2) & 0x33333333u;
+    v = (v | v << 1) & 0x55555555u;
     return v;
   }
-  void cell_coords(Vec3 x, int& cx, int& cy, int& cz) const {
-    cx = std::min(nx_ - 1, static_cast<int>((x.x - lo_.x) / cell_));
-    cy = std::min(ny_ - 1, static_cast<int>((x.y - lo_.y) / cell_));
-    cz = std::min(nz_ - 1, static_cast<int>((x.z - lo_.z) / cell_));
-  }
 
-  void morton_sort(ParticleArrays& P) {
+  // Grid: layers along the longest axis (a), square cells across it (u, v), every cell edge at
+  // least one cutoff; grown if a stray grain would make the grid huge.
+  void make_grid(const ParticleArrays& P) {
     const std::size_t n = P.size();
-    keys_.resize(n);
-    for (std::size_t k = 0; k < n; ++k) {
-      int cx, cy, cz;
-      cell_coords(P.pos[k], cx, cy, cz);
-      const std::uint64_t code = spread_bits(cx) | spread_bits(cy) << 1 | spread_bits(cz) << 2;
-      keys_[k] = {code, P.id[k], static_cast<std::uint32_t>(k)};
+    double rmax = 0;
+    for (double r : P.radius) rmax = std::max(rmax, r);
+    cutoff_ = 2.0 * rmax + skin;
+    Vec3 lo = n ? P.pos[0] : Vec3{}, hi = lo;
+    for (const Vec3& x : P.pos) {
+      lo = {std::min(lo.x, x.x), std::min(lo.y, x.y), std::min(lo.z, x.z)};
+      hi = {std::max(hi.x, x.x), std::max(hi.y, x.y), std::max(hi.z, x.z)};
     }
-    // Ties broken by id so the order depends on the state only, never on the old order.
-    std::sort(keys_.begin(), keys_.end(), [](const SortKey& a, const SortKey& b) {
-      return a.code != b.code ? a.code < b.code : a.id < b.id;
-    });
-    order_.resize(n);
-    for (std::size_t k = 0; k < n; ++k) order_[k] = keys_[k].index;
-    P.permute(order_);
+    const double e[3] = {hi.x - lo.x, hi.y - lo.y, hi.z - lo.z};
+    axis_ = e[2] >= e[0] && e[2] >= e[1] ? 2 : (e[1] >= e[0] ? 1 : 0);
+    ua_ = (axis_ + 1) % 3;
+    va_ = (axis_ + 2) % 3;
+    lo_[0] = lo.x;
+    lo_[1] = lo.y;
+    lo_[2] = lo.z;
+    const double cap = 8.0 * static_cast<double>(n) + 64.0;
+    for (double grow = 1.0;; grow *= 1.5) {
+      const double c = cutoff_ * grow;
+      nlayers_ = std::max(1, static_cast<int>(e[axis_] / c));
+      width_ = e[axis_] > 0 ? e[axis_] / nlayers_ : 1.0;
+      cell_ = c;
+      nu_ = 1 + static_cast<int>(e[ua_] / c);
+      nv_ = 1 + static_cast<int>(e[va_] / c);
+      if (static_cast<double>(nlayers_) * nu_ * nv_ <= cap) break;
+    }
+    if (nu_ * nv_ != nuv_) {  // Morton ranks of the cells of a layer
+      nuv_ = nu_ * nv_;
+      std::vector<std::uint64_t> code(nuv_);
+      for (int u = 0; u < nu_; ++u)
+        for (int v = 0; v < nv_; ++v)
+          code[u * nv_ + v] = (std::uint64_t(spread_bits2(u) | spread_bits2(v) << 1) << 32) |
+                              std::uint32_t(u * nv_ + v);
+      std::sort(code.begin(), code.end());
+      rank_.resize(nuv_);
+      for (int r = 0; r < nuv_; ++r) rank_[static_cast<std::uint32_t>(code[r])] = r;
+      cell_uv_.resize(nuv_);
+      for (int r = 0; r < nuv_; ++r) cell_uv_[r] = static_cast<std::uint32_t>(code[r]);
+    }
   }
 
-  void bin(const ParticleArrays& P) {
-    const std::size_t n = P.size(), ncell = static_cast<std::size_t>(nx_) * ny_ * nz_;
-    cell_of_.resize(n);
+  static double coord(Vec3 x, int axis) {
+    return axis == 0 ? x.x : (axis == 1 ? x.y : x.z);
+  }
+  int layer_of(Vec3 x) const {
+    return std::min(nlayers_ - 1, static_cast<int>((coord(x, axis_) - lo_[axis_]) / width_));
+  }
+  int u_of(Vec3 x) const {
+    return std::min(nu_ - 1, static_cast<int>((coord(x, ua_) - lo_[ua_]) / cell_));
+  }
+  int v_of(Vec3 x) const {
+    return std::min(nv_ - 1, static_cast<int>((coord(x, va_) - lo_[va_]) / cell_));
+  }
+  // Position of a grain's cell in storage order: layer-major, then Morton rank in the layer.
+  std::uint32_t cell_index(Vec3 x) const {
+    return static_cast<std::uint32_t>(layer_of(x)) * nuv_ + rank_[u_of(x) * nv_ + v_of(x)];
+  }
+
+  // Counting sort by cell, ties by id, so the order depends on the state only.
+  void sort_by_cell(const ParticleArrays& P) {
+    const std::size_t n = P.size(), ncell = static_cast<std::size_t>(nlayers_) * nuv_;
     cell_start_.assign(ncell + 1, 0);
-    for (std::size_t k = 0; k < n; ++k) {
-      int cx, cy, cz;
-      cell_coords(P.pos[k], cx, cy, cz);
-      cell_of_[k] = (static_cast<std::uint32_t>(cz) * ny_ + cy) * nx_ + cx;
-      ++cell_start_[cell_of_[k] + 1];
-    }
+    for (std::size_t k = 0; k < n; ++k) ++cell_start_[cell_key_[k] + 1];
     for (std::size_t c = 0; c < ncell; ++c) cell_start_[c + 1] += cell_start_[c];
-    cell_items_.resize(n);
     fill_.assign(cell_start_.begin(), cell_start_.end() - 1);
-    for (std::size_t k = 0; k < n; ++k) cell_items_[fill_[cell_of_[k]]++] = k;
+    order_.resize(n);
+    for (std::size_t k = 0; k < n; ++k)
+      order_[fill_[cell_key_[k]]++] = static_cast<std::uint32_t>(k);
+    for (std::size_t c = 0; c < ncell; ++c)
+      if (cell_start_[c + 1] - cell_start_[c] > 1)
+        std::sort(order_.begin() + cell_start_[c], order_.begin() + cell_start_[c + 1],
+                  [&](std::uint32_t a, std::uint32_t b) { return P.id[a] < P.id[b]; });
   }
 
-  void make_slabs(const ParticleArrays& P, double cutoff) {
-    const double ex = hi_.x - lo_.x, ey = hi_.y - lo_.y, ez = hi_.z - lo_.z;
-    axis_ = ez >= ex && ez >= ey ? 2 : (ey >= ex ? 1 : 0);
-    const double extent = axis_ == 2 ? ez : (axis_ == 1 ? ey : ex);
-    const double lo = axis_ == 2 ? lo_.z : (axis_ == 1 ? lo_.y : lo_.x);
-    nslabs_ = std::max(1, static_cast<int>(extent / cutoff));
-    const double width = extent > 0 ? extent / nslabs_ : 1.0;
-    slab_of_.resize(P.size());
-    for (std::size_t k = 0; k < P.size(); ++k) {
-      const Vec3 x = P.pos[k];
-      const double c = axis_ == 2 ? x.z : (axis_ == 1 ? x.y : x.x);
-      slab_of_[k] = std::min(nslabs_ - 1, static_cast<int>((c - lo) / width));
-    }
-  }
-
-  void list_pairs(const ParticleArrays& P) {
-    const std::size_t n = P.size();
-    raw_.clear();
-    for (std::size_t i = 0; i < n; ++i) {
-      int cx, cy, cz;
-      cell_coords(P.pos[i], cx, cy, cz);
-      const Vec3 xi = P.pos[i];
-      const double ri = P.radius[i];
-      for (int dz = -1; dz <= 1; ++dz) {
-        const int z = cz + dz;
-        if (z < 0 || z >= nz_) continue;
-        for (int dy = -1; dy <= 1; ++dy) {
-          const int y = cy + dy;
-          if (y < 0 || y >= ny_) continue;
-          for (int dx = -1; dx <= 1; ++dx) {
-            const int x = cx + dx;
-            if (x < 0 || x >= nx_) continue;
-            const std::uint32_t c = (static_cast<std::uint32_t>(z) * ny_ + y) * nx_ + x;
-            for (std::uint32_t s = cell_start_[c]; s < cell_start_[c + 1]; ++s) {
-              const std::uint32_t j = cell_items_[s];
-              if (j <= i) continue;
-              const double reach = ri + P.radius[j] + skin;
-              if (norm2(P.pos[j] - xi) < reach * reach)
-                raw_.push_back({static_cast<std::uint32_t>(i), j,
-                                static_cast<std::uint32_t>(std::min(slab_of_[i], slab_of_[j]))});
+  // Pairs of block L: i in layer L (ascending), partners j > i within reach in the 3 x 3 cells
+  // around i's in layers L and L + 1, ascending.
+  void list_layer_pairs(const ParticleArrays& P, int L, std::vector<std::uint32_t>& cand) {
+    std::vector<Pair>& out = layer_pairs_[L];
+    out.clear();
+    const std::size_t base = std::size_t(L) * nuv_;
+    for (int r = 0; r < nuv_; ++r) {
+      const std::uint32_t s0 = cell_start_[base + r], s1 = cell_start_[base + r + 1];
+      if (s0 == s1) continue;
+      const int u = static_cast<int>(cell_uv_[r]) / nv_, v = static_cast<int>(cell_uv_[r]) % nv_;
+      for (std::uint32_t i = s0; i < s1; ++i) {
+        cand.clear();
+        for (int layer = L; layer <= std::min(L + 1, nlayers_ - 1); ++layer)
+          for (int du = -1; du <= 1; ++du) {
+            const int uu = u + du;
+            if (uu < 0 || uu >= nu_) continue;
+            for (int dv = -1; dv <= 1; ++dv) {
+              const int vv = v + dv;
+              if (vv < 0 || vv >= nv_) continue;
+              const std::size_t c = std::size_t(layer) * nuv_ + rank_[uu * nv_ + vv];
+              for (std::uint32_t j = std::max(cell_start_[c], i + 1); j < cell_start_[c + 1]; ++j)
+                cand.push_back(j);
             }
           }
+        std::sort(cand.begin(), cand.end());
+        const Vec3 xi = P.pos[i];
+        const double ri = P.radius[i];
+        for (std::uint32_t j : cand) {
+          const double reach = ri + P.radius[j] + skin;
+          if (norm2(P.pos[j] - xi) < reach * reach) out.push_back({i, j});
         }
       }
     }
-    // Within one i the stencil visits j in cell order; sort so each block lists (i, j) ascending.
-    block_begin.assign(nslabs_ + 1, 0);
-    for (const RawPair& r : raw_) ++block_begin[r.block + 1];
-    for (int b = 0; b < nslabs_; ++b) block_begin[b + 1] += block_begin[b];
-    fill_.assign(block_begin.begin(), block_begin.end() - 1);
-    pairs.resize(raw_.size());
-    for (const RawPair& r : raw_) pairs[fill_[r.block]++] = {r.i, r.j};
-    for (int b = 0; b < nslabs_; ++b)
-      std::sort(pairs.begin() + block_begin[b], pairs.begin() + block_begin[b + 1],
-                [](Pair a, Pair c) { return a.i != c.i ? a.i < c.i : a.j < c.j; });
-    order_blocks();
   }
 
-  struct SortKey {
-    std::uint64_t code;
-    std::uint32_t id, index;
-  };
-  struct RawPair {
-    std::uint32_t i, j, block;
-  };
-  std::vector<SortKey> keys_;
-  std::vector<std::uint32_t> order_, cell_of_, cell_start_, cell_items_, fill_;
-  std::vector<int> slab_of_;
-  std::vector<RawPair> raw_;
-  Vec3 lo_, hi_;
-  double cell_ = 1;
+  void list_layer_walls(const ParticleArrays& P, const WallSet& walls, int L) {
+    std::vector<WallCandidate>& out = layer_walls_[L];
+    out.clear();
+    const int nw = walls.count();
+    for (std::uint32_t k = cell_start_[std::size_t(L) * nuv_];
+         k < cell_start_[std::size_t(L + 1) * nuv_]; ++k)
+      for (int w = 0; w < nw; ++w)
+        if (walls.enabled(w) && walls.gap(w, P.pos[k]).d < P.radius[k] + skin)
+          out.push_back({k, static_cast<std::uint16_t>(w)});
+  }
+
+  std::vector<std::uint32_t> cell_key_, order_, cell_start_, fill_, rank_, cell_uv_;
+  std::vector<std::vector<Pair>> layer_pairs_;
+  std::vector<std::vector<WallCandidate>> layer_walls_;
+  std::vector<std::vector<std::uint32_t>> scratch_;  // per thread: a grain's partner candidates
+  double lo_[3] = {0, 0, 0};
+  double cutoff_ = 0, width_ = 1, cell_ = 1;
   bool built_ = false;
-  int nx_ = 1, ny_ = 1, nz_ = 1, axis_ = 2, nslabs_ = 1;
+  int axis_ = 2, ua_ = 0, va_ = 1, nlayers_ = 1, nu_ = 1, nv_ = 1, nuv_ = 0;
 };
 
 }  // namespace hf

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <iterator>
 #include <numeric>
 #include <vector>
 
@@ -14,9 +15,10 @@ struct ParticleArrays {
   // Translation: position and its time derivatives up to 4th order (Gear keeps all of them;
   // Verlet uses pos, vel, acc only). Units: m, m/s, m/s^2, m/s^3, m/s^4.
   std::vector<Vec3> pos, vel, acc, jerk, snap;
-  // Rotation: accumulated rotation vector (rad, only a Gear state variable: spheres need no
-  // orientation), angular velocity (rad/s) and its derivatives.
-  std::vector<Vec3> rot, omega, alpha, ajerk, asnap;
+  // Rotation: angular velocity (rad/s) and its derivatives. A sphere's orientation never enters
+  // a force, so the rotation angle itself is not integrated (it would cost a fifth of the
+  // rotational Gear traffic for nothing).
+  std::vector<Vec3> omega, alpha, ajerk, asnap;
   std::vector<Vec3> force, torque;                          // N, N m; accumulated each step
   std::vector<double> radius, mass, inv_mass, inv_inertia;  // m, kg, 1/kg, 1/(kg m^2)
   std::vector<std::uint32_t> id;
@@ -33,7 +35,6 @@ struct ParticleArrays {
     acc.push_back({});
     jerk.push_back({});
     snap.push_back({});
-    rot.push_back({});
     omega.push_back(w);
     alpha.push_back({});
     ajerk.push_back({});
@@ -48,27 +49,38 @@ struct ParticleArrays {
     material.push_back(mat);
   }
 
-  // Applies a permutation: new index k holds old particle order[k]. Scratch buffers are reused so
-  // a re-sort allocates nothing once they have grown to size.
+  // Applies a permutation: new index k holds old particle order[k]. Orphaned worksharing: inside
+  // a parallel region the threads share the copy (one pass over every array into its own
+  // scratch, then one swap), outside it runs serially. The scratch arrays persist, so a re-sort
+  // allocates nothing once they have grown to size.
   void permute(const std::vector<std::uint32_t>& order) {
-    permute_one(pos, order, scratch_v_);
-    permute_one(vel, order, scratch_v_);
-    permute_one(acc, order, scratch_v_);
-    permute_one(jerk, order, scratch_v_);
-    permute_one(snap, order, scratch_v_);
-    permute_one(rot, order, scratch_v_);
-    permute_one(omega, order, scratch_v_);
-    permute_one(alpha, order, scratch_v_);
-    permute_one(ajerk, order, scratch_v_);
-    permute_one(asnap, order, scratch_v_);
-    permute_one(force, order, scratch_v_);
-    permute_one(torque, order, scratch_v_);
-    permute_one(radius, order, scratch_d_);
-    permute_one(mass, order, scratch_d_);
-    permute_one(inv_mass, order, scratch_d_);
-    permute_one(inv_inertia, order, scratch_d_);
-    permute_one(id, order, scratch_u_);
-    permute_one(material, order, scratch_b_);
+    const std::size_t n = order.size();
+#pragma omp single
+    {
+      for (auto& v : scratch_v_) v.resize(n);
+      for (auto& v : scratch_d_) v.resize(n);
+      scratch_id_.resize(n);
+      scratch_mat_.resize(n);
+    }
+#pragma omp for schedule(static)
+    for (std::size_t k = 0; k < n; ++k) {
+      const std::uint32_t o = order[k];
+      for (std::size_t f = 0; f < std::size(kVec3Fields); ++f)
+        scratch_v_[f][k] = (this->*kVec3Fields[f])[o];
+      for (std::size_t f = 0; f < std::size(kDoubleFields); ++f)
+        scratch_d_[f][k] = (this->*kDoubleFields[f])[o];
+      scratch_id_[k] = id[o];
+      scratch_mat_[k] = material[o];
+    }
+#pragma omp single
+    {
+      for (std::size_t f = 0; f < std::size(kVec3Fields); ++f)
+        (this->*kVec3Fields[f]).swap(scratch_v_[f]);
+      for (std::size_t f = 0; f < std::size(kDoubleFields); ++f)
+        (this->*kDoubleFields[f]).swap(scratch_d_[f]);
+      id.swap(scratch_id_);
+      material.swap(scratch_mat_);
+    }
   }
 
   // Index of every persistent id (ids need not be contiguous); -1 where absent.
@@ -81,17 +93,20 @@ struct ParticleArrays {
   }
 
  private:
-  template <class T>
-  static void permute_one(std::vector<T>& a, const std::vector<std::uint32_t>& order,
-                          std::vector<T>& scratch) {
-    scratch.resize(a.size());
-    for (std::size_t k = 0; k < order.size(); ++k) scratch[k] = a[order[k]];
-    a.swap(scratch);
-  }
-  std::vector<Vec3> scratch_v_;
-  std::vector<double> scratch_d_;
-  std::vector<std::uint32_t> scratch_u_;
-  std::vector<std::uint8_t> scratch_b_;
+  using Vec3Field = std::vector<Vec3> ParticleArrays::*;
+  using DoubleField = std::vector<double> ParticleArrays::*;
+  static constexpr Vec3Field kVec3Fields[] = {
+      &ParticleArrays::pos,   &ParticleArrays::vel,   &ParticleArrays::acc,
+      &ParticleArrays::jerk,  &ParticleArrays::snap,  &ParticleArrays::omega,
+      &ParticleArrays::alpha, &ParticleArrays::ajerk, &ParticleArrays::asnap,
+      &ParticleArrays::force, &ParticleArrays::torque};
+  static constexpr DoubleField kDoubleFields[] = {&ParticleArrays::radius, &ParticleArrays::mass,
+                                                  &ParticleArrays::inv_mass,
+                                                  &ParticleArrays::inv_inertia};
+  std::vector<Vec3> scratch_v_[std::size(kVec3Fields)];
+  std::vector<double> scratch_d_[std::size(kDoubleFields)];
+  std::vector<std::uint32_t> scratch_id_;
+  std::vector<std::uint8_t> scratch_mat_;
 };
 
 }  // namespace hf

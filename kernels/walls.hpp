@@ -45,7 +45,7 @@ struct WallGap {
   double d;
 };
 
-inline WallGap plane_gap(const PlaneWall& w, Vec3 x) {
+HF_INLINE WallGap plane_gap(const PlaneWall& w, Vec3 x) {
   const double d = dot(x - w.point, w.normal);
   return {-w.normal, d};
 }
@@ -60,7 +60,7 @@ struct ConeGapConsts {
 // its constants were a third of the wall-force time. They are kept per thread for the last
 // (alpha, orifice, height) seen and recomputed, by the very same expressions, whenever any of the
 // three differs, so results are bit-for-bit those of computing them at every call.
-inline const ConeGapConsts& cone_gap_consts(const ConeWall& c) {
+HF_INLINE const ConeGapConsts& cone_gap_consts(const ConeWall& c) {
   thread_local ConeGapConsts k{std::nan(""), std::nan(""), std::nan(""), 0, 0, 0, 0, 0};
   auto same = [](double a, double b) {  // bitwise, so -0.0 and 0.0 are different keys
     return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b);
@@ -75,7 +75,7 @@ inline const ConeGapConsts& cone_gap_consts(const ConeWall& c) {
   return k;
 }
 
-inline WallGap cone_gap(const ConeWall& c, Vec3 x) {
+HF_INLINE WallGap cone_gap(const ConeWall& c, Vec3 x) {
   const ConeGapConsts& k = cone_gap_consts(c);
   const double r0 = k.r0, z0 = k.z0, ur = k.ur, uz = k.uz, len = k.len;
   const double rr = std::sqrt(x.x * x.x + x.y * x.y);

@@ -20,6 +20,10 @@ hid_t h5type<std::uint32_t>() {
   return H5T_NATIVE_UINT32;
 }
 template <>
+hid_t h5type<std::uint16_t>() {
+  return H5T_NATIVE_UINT16;
+}
+template <>
 hid_t h5type<std::uint8_t>() {
   return H5T_NATIVE_UINT8;
 }
@@ -43,7 +47,7 @@ void get(hid_t f, const std::string& name, std::vector<T>& v) {
 
 // clang-format off
 #define HF_PARTICLE_FIELDS(X)                                                                   \
-  X(pos) X(vel) X(acc) X(jerk) X(snap) X(rot) X(omega) X(alpha) X(ajerk) X(asnap) X(force)      \
+  X(pos) X(vel) X(acc) X(jerk) X(snap) X(omega) X(alpha) X(ajerk) X(asnap) X(force)             \
   X(torque) X(radius) X(mass) X(inv_mass) X(inv_inertia) X(id) X(material)
 // clang-format on
 }  // namespace
@@ -52,7 +56,7 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
                       const RunCounters& c) {
   static_assert(sizeof(Pair) == 2 * sizeof(std::uint32_t));
   h5::write_atomically(path, [&](hid_t f) {
-    h5::write_attr_string(f, "format", "hopperflow-checkpoint-1");
+    h5::write_attr_string(f, "format", "hopperflow-checkpoint-2");
     h5::write_attr_int(f, "step", e.step_count);
     h5::write_attr_double(f, "dt", e.settings.dt);
     h5::write_attr_double(f, "skin", e.settings.skin);
@@ -71,10 +75,15 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
     put(f, "neighbors_zeta", nl.zeta);
     put(f, "neighbors_touching", nl.touching);
     put(f, "neighbors_block_begin", nl.block_begin);
+    put(f, "neighbors_layer_begin", nl.layer_begin);
     put(f, "neighbors_ref_pos", nl.ref_pos);
-    h5::write_attr_int(f, "wall_count", e.wall_contacts.walls);
-    put(f, "walls_zeta", e.wall_contacts.zeta);
-    put(f, "walls_touching", e.wall_contacts.touching);
+    h5::write_attr_int(f, "wall_count", e.walls.count());
+    const WallContacts& W = e.wall_contacts;
+    put(f, "walls_grain", W.grain);
+    put(f, "walls_wall", W.wall);
+    put(f, "walls_zeta", W.zeta);
+    put(f, "walls_touching", W.touching);
+    put(f, "walls_layer_begin", W.layer_begin);
     std::vector<std::uint8_t> enabled;
     for (int w = 0; w < e.walls.count(); ++w) enabled.push_back(e.walls.enabled(w));
     put(f, "walls_enabled", enabled);
@@ -98,7 +107,7 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
 void read_checkpoint(const std::string& path, Engine& e, HopperController* hopper, RunCounters& c) {
   try {
     h5::Handle f = h5::open_file(path);
-    if (h5::read_attr_string(f, "format") != "hopperflow-checkpoint-1")
+    if (h5::read_attr_string(f, "format") != "hopperflow-checkpoint-2")
       throw IoError("not a hopperflow checkpoint");
     if (h5::read_attr_double(f, "dt") != e.settings.dt)
       throw IoError("the scene's dt differs from the checkpoint's");
@@ -121,12 +130,16 @@ void read_checkpoint(const std::string& path, Engine& e, HopperController* hoppe
     get(f, "neighbors_zeta", nl.zeta);
     get(f, "neighbors_touching", nl.touching);
     get(f, "neighbors_block_begin", nl.block_begin);
+    get(f, "neighbors_layer_begin", nl.layer_begin);
     get(f, "neighbors_ref_pos", nl.ref_pos);
-    e.wall_contacts.walls = static_cast<int>(h5::read_attr_int(f, "wall_count"));
-    if (e.wall_contacts.walls != e.walls.count())
+    if (h5::read_attr_int(f, "wall_count") != e.walls.count())
       throw IoError("the scene has a different number of walls than the checkpoint");
-    get(f, "walls_zeta", e.wall_contacts.zeta);
-    get(f, "walls_touching", e.wall_contacts.touching);
+    WallContacts& W = e.wall_contacts;
+    get(f, "walls_grain", W.grain);
+    get(f, "walls_wall", W.wall);
+    get(f, "walls_zeta", W.zeta);
+    get(f, "walls_touching", W.touching);
+    get(f, "walls_layer_begin", W.layer_begin);
     std::vector<std::uint8_t> enabled;
     get(f, "walls_enabled", enabled);
     for (int w = 0; w < e.walls.count(); ++w) {

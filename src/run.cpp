@@ -3,6 +3,7 @@
 #include <omp.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <charconv>
 #include <chrono>
@@ -12,6 +13,7 @@
 #include <fstream>
 #include <iomanip>
 #include <iostream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -189,8 +191,8 @@ class Runner {
 
   void write_outputs(bool snapshot, bool vtk, bool diag) {
     if (diag) {
-      e_.check_health();
       const Diagnostics d = e_.diagnostics();
+      e_.check_health(d);
       check_energy(d);
       diag_ << std::setprecision(10) << d.time << ',' << d.kinetic << ',' << d.elastic << ','
             << d.potential << ',' << d.contacts << ',' << d.wall_contacts << ',' << d.max_overlap
@@ -287,10 +289,27 @@ class Runner {
       checkpoint();
     }
     auto last_progress = std::chrono::steady_clock::now();
+    // The engine runs in chunks up to the next step at which anything outside it happens (an
+    // output, a checkpoint, a hopper event, the end), at most about a quarter of a second of
+    // wall time each, so that signals, wall-clock checkpoints and progress are looked at often.
+    // Chunking changes no result: a step's numbers do not depend on where a chunk ends.
+    auto next_multiple = [](std::int64_t s, std::int64_t every) {
+      return every > 0 ? (s / every + 1) * every : std::numeric_limits<std::int64_t>::max();
+    };
+    double step_seconds = 1e-3;  // wall time per step, measured as we go
     int code = 0;
     try {
       while (e_.step_count < end_step_) {
-        e_.step();
+        const std::int64_t s0 = e_.step_count;
+        std::int64_t target =
+            std::min({end_step_, next_multiple(s0, snap_every), next_multiple(s0, diag_every),
+                      next_multiple(s0, vtk_every), next_multiple(s0, ckpt_every)});
+        if (hopper_) target = std::min(target, hopper_->next_event_step(s0));
+        const auto cap = static_cast<std::int64_t>(std::clamp(0.25 / step_seconds, 1.0, 4096.0));
+        target = std::min(target, s0 + cap);
+        const auto t0 = std::chrono::steady_clock::now();
+        e_.run(target - s0);
+        step_seconds = std::max(1e-7, seconds_since(t0) / double(target - s0));
         const std::int64_t s = e_.step_count;
         if (hopper_) {
           HopperController::Event ev;
@@ -330,12 +349,10 @@ class Runner {
               dir_.string());
           return 130;
         }
-        if (s % 256 == 0) {
-          const double since = seconds_since(last_progress);
-          if ((tty_ && since > 0.5) || since > spec_.output.progress_interval) {
-            progress(false);
-            last_progress = std::chrono::steady_clock::now();
-          }
+        const double since = seconds_since(last_progress);
+        if ((tty_ && since > 0.5) || since > spec_.output.progress_interval) {
+          progress(false);
+          last_progress = std::chrono::steady_clock::now();
         }
       }
     } catch (const NumericalBlowup& b) {

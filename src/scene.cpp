@@ -140,6 +140,12 @@ bool HopperController::after_step(Engine& e, Event& ev) {
   return true;
 }
 
+std::int64_t HopperController::next_event_step(std::int64_t step) const {
+  if (!st_.opened) return std::max(step + 1, opening_step_);
+  if (step < opening_step_ + period_steps_) return opening_step_ + period_steps_;
+  return step + period_steps_ - (step - opening_step_) % period_steps_;
+}
+
 // Every grain more than one diameter below the orifice goes back on top of the material, at a
 // random spot that overlaps nothing, at rest, with no contact history.
 int HopperController::reinsert(Engine& e) {
@@ -203,19 +209,7 @@ int HopperController::reinsert(Engine& e) {
   // Histories of moved grains end here: their contacts no longer exist.
   std::vector<std::uint8_t> moved(n, 0);
   for (std::size_t k : out) moved[k] = 1;
-  NeighborList& nl = e.neighbors;
-  for (std::size_t p = 0; p < nl.pairs.size(); ++p)
-    if (moved[nl.pairs[p].i] || moved[nl.pairs[p].j]) {
-      nl.touching[p] = 0;
-      nl.zeta[p] = Vec3{};
-    }
-  WallContacts& W = e.wall_contacts;
-  for (std::size_t k : out)
-    for (int w = 0; w < W.walls; ++w) {
-      W.touching[k * W.walls + w] = 0;
-      W.zeta[k * W.walls + w] = Vec3{};
-    }
-  e.invalidate_neighbors();
+  e.forget_grains(moved);
   return static_cast<int>(out.size());
 }
 

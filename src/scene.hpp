@@ -44,6 +44,10 @@ class HopperController {
   // Call after every step. Returns true when something happened (opening or reinsertion).
   bool after_step(Engine& e, Event& ev);
 
+  // The first step number after `step` at which after_step() may act (the opening or a
+  // reinsertion event): a run may go from `step` to it without calling after_step() between.
+  std::int64_t next_event_step(std::int64_t step) const;
+
   State state() const;
   void restore(const State& st);
   double z_orifice() const { return z_o_; }

@@ -562,6 +562,7 @@ namespace {
 struct PairRig {
   hf::ParticleArrays P;
   hf::NeighborList nl;
+  hf::WallSet walls;
   hf::WallContacts W;
   hf::ContactTable T;
   hf::ParamTable params{1};
@@ -571,8 +572,7 @@ struct PairRig {
     P.add(0, xi_pos, {}, {}, kR, kRho, 0);
     P.add(1, xj_pos, {}, {}, kR, kRho, 0);
     nl.skin = 1e-3;
-    W.resize(2, 0);
-    nl.build(P, W, T);
+    nl.build(P, walls, W, T);
     i = index_of(P, 0);
     j = index_of(P, 1);
   }

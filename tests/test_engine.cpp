@@ -108,10 +108,8 @@ std::map<PairKey, Vec3> live_pair_springs(const Engine& e) {
 std::map<PairKey, Vec3> live_wall_springs(const Engine& e) {
   std::map<PairKey, Vec3> m;
   const WallContacts& W = e.wall_contacts;
-  for (std::size_t k = 0; k < e.particles.size(); ++k)
-    for (int w = 0; w < W.walls; ++w)
-      if (W.touching[k * W.walls + w])
-        m[{e.particles.id[k], static_cast<std::uint32_t>(w)}] = W.zeta[k * W.walls + w];
+  for (std::size_t c = 0; c < W.size(); ++c)
+    if (W.touching[c]) m[{e.particles.id[W.grain[c]], std::uint32_t{W.wall[c]}}] = W.zeta[c];
   return m;
 }
 
@@ -505,7 +503,6 @@ TEST(EngineReferenceKernel, ForcesAndTorquesMatchOnOneEvaluation) {
 
   // One more evaluation with dt (the springs advance by dt v_t in both), this time with the
   // kernels' worksharing loops shared by two threads, as inside Engine::step().
-  zero_forces(e.particles);
   {
     OmpThreads two(2);
 #pragma omp parallel
@@ -561,15 +558,17 @@ void reference_run(ParticleArrays& R, const Engine& e, ReferenceHistory& H, long
     R.alpha[k] = R.inv_inertia[k] * R.torque[k];
   }
   for (long n = 0; n < steps; ++n) {
-    if (s.integrator == Integrator::kGear)
-      gear_predict(R, s.dt, true);
-    else
-      verlet_kick_drift(R, s.dt, true);
+    for (std::size_t k = 0; k < R.size(); ++k)
+      if (s.integrator == Integrator::kGear)
+        begin_step<Integrator::kGear, true>(R, k, s.dt);
+      else
+        begin_step<Integrator::kVerlet, true>(R, k, s.dt);
     reference_forces<PaperLaw>(R, e.walls, e.params, s.dt, H);
-    if (s.integrator == Integrator::kGear)
-      gear_correct(R, s.dt, s.gravity, true);
-    else
-      verlet_kick(R, s.dt, s.gravity, true);
+    for (std::size_t k = 0; k < R.size(); ++k)
+      if (s.integrator == Integrator::kGear)
+        end_step<Integrator::kGear, true>(R, k, s.dt, s.gravity);
+      else
+        end_step<Integrator::kVerlet, true>(R, k, s.dt, s.gravity);
   }
 }
 
@@ -770,13 +769,7 @@ void scramble(Engine& e, std::mt19937_64& g) {
   for (std::size_t k = 0; k < n; ++k) inv[order[k]] = static_cast<std::uint32_t>(k);
   e.particles.permute(order);
   for (Pair& p : e.neighbors.pairs) p = {inv[p.i], inv[p.j]};
-  WallContacts& W = e.wall_contacts;
-  WallContacts old = W;
-  for (std::size_t k = 0; k < n; ++k)
-    for (int w = 0; w < W.walls; ++w) {
-      W.zeta[k * W.walls + w] = old.zeta[order[k] * W.walls + w];
-      W.touching[k * W.walls + w] = old.touching[order[k] * W.walls + w];
-    }
+  for (std::uint32_t& k : e.wall_contacts.grain) k = inv[k];
 }
 
 void expect_springs_equal(const std::map<PairKey, Vec3>& want, const std::map<PairKey, Vec3>& got,
@@ -794,6 +787,25 @@ void expect_springs_equal(const std::map<PairKey, Vec3>& want, const std::map<Pa
   EXPECT_EQ(differ, 0u) << what;
 }
 
+// The wall-candidate rule (neighbor.hpp): every grain that could touch a wall before the next
+// rebuild (within radius + skin/2 of it at the build) is listed with that wall, once.
+void expect_every_wall_contact_possible_is_a_candidate(const Engine& e) {
+  const ParticleArrays& P = e.particles;
+  const WallContacts& W = e.wall_contacts;
+  std::size_t near = 0, missing = 0;
+  for (std::size_t k = 0; k < P.size(); ++k)
+    for (int w = 0; w < e.walls.count(); ++w) {
+      if (!e.walls.enabled(w) ||
+          e.walls.gap(w, e.neighbors.ref_pos[k]).d >= P.radius[k] + 0.5 * e.settings.skin)
+        continue;
+      ++near;
+      missing += W.find(static_cast<std::uint32_t>(k), w) < 0;
+    }
+  EXPECT_GT(near, 0u) << "no grain near a wall: the check says nothing";
+  EXPECT_EQ(missing, 0u) << "grains that can touch a wall but are not wall candidates";
+  EXPECT_TRUE(std::is_sorted(W.grain.begin(), W.grain.end()));
+}
+
 TEST(EngineContactTable, HistoriesSurviveShuffledRebuildToTheBit) {
   OmpThreads one(1);  // small systems: see OmpThreads
   Engine a = sheared_bed();
@@ -809,8 +821,8 @@ TEST(EngineContactTable, HistoriesSurviveShuffledRebuildToTheBit) {
   std::mt19937_64 g(5);
   scramble(b, g);
   ASSERT_FALSE(same_bits(a.particles.id, b.particles.id));
-  a.neighbors.build(a.particles, a.wall_contacts, a.table);
-  b.neighbors.build(b.particles, b.wall_contacts, b.table);
+  a.neighbors.build(a.particles, a.walls, a.wall_contacts, a.table);
+  b.neighbors.build(b.particles, b.walls, b.wall_contacts, b.table);
 
   // Every history found again, equal, in the table's (larger id relative to smaller) sense.
   expect_springs_equal(pairs0, live_pair_springs(b), "grain-grain springs after the rebuild");
@@ -858,8 +870,7 @@ TEST(EngineContactTable, HistoriesRestoredFromTableIntoFreshListAfterShuffle) {
   NeighborList fresh;
   fresh.skin = e.settings.skin;
   WallContacts W;
-  W.resize(e.particles.size(), e.walls.count());
-  fresh.build(e.particles, W, T);
+  fresh.build(e.particles, e.walls, W, T);
   e.neighbors = fresh;
   e.wall_contacts = W;
   expect_springs_equal(pairs0, live_pair_springs(e), "grain-grain springs from the table");
@@ -1000,7 +1011,7 @@ TEST(EngineContactTable, GrainsAddedByHandKeepEveryHistory) {
     new_entries += a >= n0 || (b >= n0 && b < kWallKeyBase);
   });
   EXPECT_EQ(new_entries, 0u);
-  EXPECT_EQ(e.wall_contacts.zeta.size(), e.particles.size() * e.walls.count());
+  expect_every_wall_contact_possible_is_a_candidate(e);
 }
 
 }  // namespace

@@ -454,10 +454,11 @@ void expect_cleanly_reinserted(const hf::Engine& e, const std::vector<std::uint3
                 P.ajerk[k] == Vec3{} && P.asnap[k] == Vec3{})
         << "grain " << id << " keeps Gear derivatives of its old motion";
     const hf::WallContacts& W = e.wall_contacts;
-    for (int w = 0; w < W.walls; ++w) {
-      EXPECT_EQ(W.touching[k * W.walls + w], 0) << "grain " << id << " wall " << w;
-      EXPECT_TRUE(W.zeta[k * W.walls + w] == Vec3{}) << "grain " << id << " wall spring kept";
-    }
+    for (std::size_t c = 0; c < W.size(); ++c)
+      if (W.grain[c] == k) {
+        EXPECT_EQ(W.touching[c], 0) << "grain " << id << " wall " << W.wall[c];
+        EXPECT_TRUE(W.zeta[c] == Vec3{}) << "grain " << id << " wall spring kept";
+      }
   }
   const hf::NeighborList& nl = e.neighbors;
   for (std::size_t p = 0; p < nl.pairs.size(); ++p)
@@ -996,9 +997,11 @@ TEST(HopperReinsertion, EveryEventMatchesGrainsThatLeftAndPlacesThemCleanly) {
         if (moved[nl.pairs[p].i] || moved[nl.pairs[p].j]) {
           EXPECT_LT(hf::norm(nl.zeta[p]), 1e-9) << "a reinserted grain has an old pair spring";
         }
-      for (auto id : pending)
-        for (int w = 0; w < e.wall_contacts.walls; ++w)
-          EXPECT_LT(hf::norm(e.wall_contacts.zeta[idx[id] * e.wall_contacts.walls + w]), 1e-9);
+      const hf::WallContacts& W = e.wall_contacts;
+      for (std::size_t c = 0; c < W.size(); ++c)
+        if (moved[W.grain[c]]) {
+          EXPECT_LT(hf::norm(W.zeta[c]), 1e-9);
+        }
       pending.clear();
     }
     std::vector<std::uint32_t> left;

@@ -1,0 +1,130 @@
+// Work distribution of a step over the threads, without locks and without a barrier between the
+// pair forces and the integration.
+//
+// The step's work is one pair block per layer (neighbor.hpp) followed by the finish of each
+// layer's grains (wall contacts, correction, prediction of the next step). A layer can be
+// finished once both blocks that touch it are done: its own and the one below. Each layer keeps
+// a count of its unfinished blocks; the thread that completes the last one finishes the layer.
+// So the integration of a layer follows its forces while they are still in cache, and a thread
+// that runs out of blocks never waits for the others' pair forces.
+//
+// Blocks are handed out from per-thread ranges of consecutive layers, balanced by an estimate of
+// their cost at each rebuild. A thread takes its own range from the bottom; when it is empty it
+// takes blocks from the top of the range with the most left (a machine shared with other jobs
+// slows one thread unpredictably). Claims and counts are the only atomics; they decide who does
+// a block, never what it computes: results are the same for any thread count and any timing.
+#pragma once
+
+#include <algorithm>
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+namespace hf {
+
+class StepSchedule {
+ public:
+  StepSchedule() = default;
+  // Atomics are not copyable; a copy starts unplanned and is planned on its first step.
+  StepSchedule(const StepSchedule&) {}
+  StepSchedule& operator=(const StepSchedule&) {
+    threads_ = 0;
+    return *this;
+  }
+
+  int threads() const { return threads_; }
+  int blocks() const { return blocks_; }
+
+  // Plans for `nthreads` threads over blocks with the given costs (any non-negative units).
+  void plan(const std::vector<double>& cost, int nthreads) {
+    blocks_ = static_cast<int>(cost.size());
+    threads_ = nthreads;
+    range_.assign(nthreads + 1, blocks_);
+    range_[0] = 0;
+    double total = 0;
+    for (double c : cost) total += c;
+    double run = 0;
+    int t = 1;
+    for (int b = 0; b < blocks_ && t < nthreads; ++b) {
+      run += cost[b];
+      while (t < nthreads && run >= total * t / nthreads) range_[t++] = b + 1;
+    }
+    for (int s = 0; s < 2; ++s) {
+      if (claim_cap_ < nthreads) claims_[s] = std::make_unique<Claim[]>(nthreads);
+      reset_claims(s);
+    }
+    claim_cap_ = std::max(claim_cap_, nthreads);
+    if (pending_cap_ < blocks_) {
+      pending_ = std::make_unique<std::atomic<int>[]>(blocks_);
+      pending_cap_ = blocks_;
+    }
+    for (int L = 0; L < blocks_; ++L) pending_[L].store(initial(L), std::memory_order_relaxed);
+  }
+
+  // Makes the claims of step parity s ready for its next use (all claims on it are over).
+  void reset_claims(int s) {
+    for (int t = 0; t < threads_; ++t)
+      claims_[s][t].v.store(pack(range_[t], range_[t + 1]), std::memory_order_relaxed);
+  }
+
+  // The next block for thread t at step parity s, or -1 when every block of the step is taken.
+  int claim(int s, int t) {
+    if (int b = take_low(claims_[s][t].v); b >= 0) return b;
+    for (;;) {  // steal from the top of the range with the most left
+      int best = -1;
+      std::uint32_t most = 0;
+      for (int r = 0; r < threads_; ++r) {
+        const std::uint64_t v = claims_[s][r].v.load(std::memory_order_relaxed);
+        const std::uint32_t left = hi(v) > lo(v) ? hi(v) - lo(v) : 0;
+        if (left > most) {
+          most = left;
+          best = r;
+        }
+      }
+      if (best < 0) return -1;
+      if (int b = take_high(claims_[s][best].v); b >= 0) return b;
+    }
+  }
+
+  // Block b or b - 1 of layer L is done; true for the caller that completed the layer's last
+  // one (it finishes the layer). The count is re-armed for the next step at once: nobody else
+  // touches it again in this step.
+  bool arrive(int L) {
+    if (pending_[L].fetch_sub(1, std::memory_order_acq_rel) != 1) return false;
+    pending_[L].store(initial(L), std::memory_order_relaxed);
+    return true;
+  }
+
+ private:
+  struct alignas(64) Claim {  // one cache line each: owners and thieves of different ranges
+    std::atomic<std::uint64_t> v{0};
+  };
+  static std::uint64_t pack(std::uint32_t lo, std::uint32_t hi) {
+    return std::uint64_t(lo) << 32 | hi;
+  }
+  static std::uint32_t lo(std::uint64_t v) { return static_cast<std::uint32_t>(v >> 32); }
+  static std::uint32_t hi(std::uint64_t v) { return static_cast<std::uint32_t>(v); }
+  static int take_low(std::atomic<std::uint64_t>& a) {
+    std::uint64_t v = a.load(std::memory_order_relaxed);
+    while (lo(v) < hi(v))
+      if (a.compare_exchange_weak(v, pack(lo(v) + 1, hi(v)), std::memory_order_relaxed))
+        return static_cast<int>(lo(v));
+    return -1;
+  }
+  static int take_high(std::atomic<std::uint64_t>& a) {
+    std::uint64_t v = a.load(std::memory_order_relaxed);
+    while (lo(v) < hi(v))
+      if (a.compare_exchange_weak(v, pack(lo(v), hi(v) - 1), std::memory_order_relaxed))
+        return static_cast<int>(hi(v) - 1);
+    return -1;
+  }
+  static int initial(int L) { return L == 0 ? 1 : 2; }
+
+  int threads_ = 0, blocks_ = 0, claim_cap_ = 0, pending_cap_ = 0;
+  std::vector<int> range_;
+  std::unique_ptr<Claim[]> claims_[2];
+  std::unique_ptr<std::atomic<int>[]> pending_;
+};
+
+}  // namespace hf
