@@ -29,7 +29,10 @@ pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 add_library(hf_kernels INTERFACE)
 target_include_directories(hf_kernels INTERFACE ${CMAKE_CURRENT_SOURCE_DIR}/kernels)
 target_link_libraries(hf_kernels INTERFACE OpenMP::OpenMP_CXX)
-target_compile_options(hf_kernels INTERFACE -Wall -Wextra)
+# -ffp-contract=off: no fused multiply-add, so every build and every instruction-set variant of
+# a kernel rounds the same way (results do not depend on the CPU); -fno-math-errno: sqrt without
+# errno bookkeeping, so loops with sqrt vectorise (no result changes).
+target_compile_options(hf_kernels INTERFACE -Wall -Wextra -ffp-contract=off -fno-math-errno)
 if(HOPPERFLOW_NATIVE)
   target_compile_options(hf_kernels INTERFACE -march=native)
 endif()

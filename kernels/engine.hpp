@@ -6,6 +6,7 @@
 #include <omp.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <limits>
 #include <sstream>
 #include <stdexcept>
@@ -19,11 +20,42 @@
 #include "forces.hpp"
 #include "integrators.hpp"
 #include "neighbor.hpp"
+#include "pair_chunked.hpp"
 #include "particles.hpp"
 #include "schedule.hpp"
 #include "walls.hpp"
 
 namespace hf {
+
+// Instruction sets the pair kernel is compiled for. The default build stays portable (x86-64
+// baseline); the AVX-512 variant of the same source is chosen at run time when the CPU has it.
+// Both evaluate the same operations in the same order (no contraction into FMA: the build sets
+// -ffp-contract=off), so they give the same bits; HOPPERFLOW_ISA=generic forces the portable one.
+enum class Isa { kGeneric, kAvx512 };
+
+inline Isa detect_isa() {
+  if (const char* e = std::getenv("HOPPERFLOW_ISA"); e && std::string(e) == "generic")
+    return Isa::kGeneric;
+#if defined(__x86_64__) && defined(__GNUC__)
+  __builtin_cpu_init();
+  if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq") &&
+      __builtin_cpu_supports("avx512vl") && __builtin_cpu_supports("avx512bw"))
+    return Isa::kAvx512;
+#endif
+  return Isa::kGeneric;
+}
+
+template <class Law, class Mat>
+void pair_block_generic(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt, int b) {
+  pair_block_chunked<Law>(P, nl, mat, dt, b);
+}
+#if defined(__x86_64__) && defined(__GNUC__)
+template <class Law, class Mat>
+__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,prefer-vector-width=512"))) void
+pair_block_avx512(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt, int b) {
+  pair_block_chunked<Law>(P, nl, mat, dt, b);
+}
+#endif
 
 struct EngineSettings {
   double dt = 1e-6;         // s
@@ -32,6 +64,7 @@ struct EngineSettings {
   Integrator integrator = Integrator::kGear;
   bool normal_damping = true;  // the A term of the normal force
   bool friction = true;        // tangential force, torques and rotation
+  Isa isa = detect_isa();      // instruction set of the pair kernel (same results either way)
 };
 
 // Thrown when the state stops being physical (NaN, or overlaps beyond what Hertz contact at this
@@ -245,7 +278,12 @@ class Engine {
         const bool next = s + 1 < nsteps;
         int moved = 0;
         for (int b; (b = e.schedule_.claim(par, tid)) >= 0;) {
-          pair_block<Law>(P, nl, mat, dt, b);
+#if defined(__x86_64__) && defined(__GNUC__)
+          if (e.settings.isa == Isa::kAvx512)
+            pair_block_avx512<Law>(P, nl, mat, dt, b);
+          else
+#endif
+            pair_block_generic<Law>(P, nl, mat, dt, b);
           if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, moved);
           if (b + 1 < nl.blocks() && e.schedule_.arrive(b + 1))
             finish_layer<Law, kInt>(e, mat, b + 1, next, moved);
