@@ -4,6 +4,8 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iomanip>
 #include <map>
@@ -20,6 +22,24 @@ std::string fmt(double v) {
 }
 std::string fmt(Vec3 v) {
   return "[" + fmt(v.x) + ", " + fmt(v.y) + ", " + fmt(v.z) + "]";
+}
+
+// A TOML basic string: quoted, with backslash, quote and control characters escaped.
+std::string quoted(const std::string& s) {
+  std::string o = "\"";
+  for (const char c : s) {
+    if (c == '"' || c == '\\') {
+      o += '\\';
+      o += c;
+    } else if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+      char buf[8];
+      std::snprintf(buf, sizeof buf, "\\u%04x", static_cast<unsigned char>(c));
+      o += buf;
+    } else {
+      o += c;
+    }
+  }
+  return o + "\"";
 }
 
 std::string node_text(const toml::node& n) {
@@ -259,6 +279,12 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     const std::int64_t th = r.integer("threads", 0);
     if (th < 0 || th > 1024) r.fail("threads", r.get("threads"), "must be in 0..1024 (0 = all)");
     s.threads = static_cast<int>(th);
+    s.max_initial_overlap =
+        r.non_negative("max_initial_overlap", 0.05, "fraction of the smaller radius of a pair");
+    if (s.max_initial_overlap >= 0.2)
+      r.fail("max_initial_overlap", r.get("max_initial_overlap"),
+             "must be < 0.2: the run stops as a numerical blow-up when an overlap reaches 0.2 of "
+             "a grain radius");
     r.finish();
   } else {
     top.fail("scene", nullptr,
@@ -298,9 +324,48 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
       if (!r.has("radius")) r.fail("radius", nullptr, "missing (m)");
       p.radius = r.positive("radius", 0, "m");
       p.material = material_index(r, "material", s.materials);
+      p.line = static_cast<int>((*ps)[i].source().begin.line);
       r.finish();
       s.particles.push_back(p);
     }
+  }
+
+  if (const toml::table* t = top.table("packing")) {
+    Reader r(*t, "packing", file);
+    PackingSpec p;
+    if (!r.has("file")) r.fail("file", nullptr, "missing: the path of the file holding the grains");
+    const std::string given = r.string("file", "");
+    if (given.empty()) r.fail("file", r.get("file"), "must be a non-empty path");
+    std::filesystem::path path(given);
+    if (path.is_relative()) path = std::filesystem::path(file).parent_path() / path;
+    p.file = std::filesystem::absolute(path).lexically_normal().string();
+    p.format = r.choice("format", "auto", {"auto", "snapshot", "checkpoint", "csv", "lammps"});
+    p.material = material_index(r, "material", s.materials);
+    if (r.has("time")) {
+      p.time = r.number("time", 0);
+      if (p.format != "auto" && p.format != "csv")
+        r.fail("time", r.get("time"),
+               "applies only to CSV files (hopperflow export), which may hold several times");
+    }
+    p.velocities = r.boolean("velocities", true);
+    const bool has_bytes = r.has("bytes"), has_hash = r.has("fnv1a64");
+    if (has_bytes != has_hash)
+      r.fail(has_bytes ? "bytes" : "fnv1a64", r.get(has_bytes ? "bytes" : "fnv1a64"),
+             "give both bytes and fnv1a64 (the file's digest, which hopperflow writes into a "
+             "run's scene.toml) or neither");
+    if (has_bytes) {
+      PackingDigest d;
+      const std::int64_t bytes = r.integer("bytes", 0);
+      if (bytes < 0) r.fail("bytes", r.get("bytes"), "must be >= 0 (the file's size in bytes)");
+      d.bytes = static_cast<std::uint64_t>(bytes);
+      const std::string h = r.string("fnv1a64", "");
+      const auto res = std::from_chars(h.data(), h.data() + h.size(), d.fnv1a64, 16);
+      if (h.size() != 16 || res.ec != std::errc() || res.ptr != h.data() + h.size())
+        r.fail("fnv1a64", r.get("fnv1a64"), "must be 16 hexadecimal digits");
+      p.digest = d;
+    }
+    r.finish();
+    s.packing = p;
   }
 
   if (const toml::table* t = top.table("lattice")) {
@@ -393,9 +458,15 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
   }
 
   top.finish();
-  if (s.particles.empty() && !s.lattice && !s.hopper)
+  if (s.packing && s.hopper)
+    top.fail("packing", nullptr,
+             "[packing] and [hopper] cannot be combined: the hopper procedure fills the cone with "
+             "its own grains. To start from a packing, give the walls as [[cone]] and [[plane]] "
+             "tables");
+  if (s.particles.empty() && !s.lattice && !s.hopper && !s.packing)
     top.fail("particle", nullptr,
-             "the scene has no grains: give [[particle]] entries, a [lattice] or a [hopper]");
+             "the scene has no grains: give [[particle]] entries, a [packing] file, a [lattice] "
+             "or a [hopper]");
   return s;
 }
 
@@ -414,7 +485,8 @@ std::string scene_to_toml(const SceneSpec& s) {
     << "\nduration = " << fmt(s.duration) << "\nintegrator = \""
     << (s.engine.integrator == Integrator::kGear ? "gear" : "verlet")
     << "\"\ngravity = " << fmt(s.engine.gravity) << "\nskin = " << fmt(s.engine.skin)
-    << "\nthreads = " << s.threads << "\n\n";
+    << "\nthreads = " << s.threads << "\nmax_initial_overlap = " << fmt(s.max_initial_overlap)
+    << "\n\n";
   o << "[physics]\nnormal_damping = " << (s.engine.normal_damping ? "true" : "false")
     << "\nfriction = " << (s.engine.friction ? "true" : "false") << "\n\n";
   const OutputSpec& out = s.output;
@@ -434,6 +506,20 @@ std::string scene_to_toml(const SceneSpec& s) {
     o << "[[particle]]\nposition = " << fmt(p.position) << "\nvelocity = " << fmt(p.velocity)
       << "\nangular_velocity = " << fmt(p.angular_velocity) << "\nradius = " << fmt(p.radius)
       << "\nmaterial = " << mat(p.material) << "\n\n";
+  if (s.packing) {
+    const PackingSpec& p = *s.packing;
+    o << "[packing]\nfile = " << quoted(p.file) << "\nformat = \"" << p.format
+      << "\"\nmaterial = " << mat(p.material)
+      << "\nvelocities = " << (p.velocities ? "true" : "false") << "\n";
+    if (p.time) o << "time = " << fmt(*p.time) << "\n";
+    if (p.digest) {
+      char hash[32];
+      std::snprintf(hash, sizeof hash, "%016llx",
+                    static_cast<unsigned long long>(p.digest->fnv1a64));
+      o << "bytes = " << p.digest->bytes << "\nfnv1a64 = \"" << hash << "\"\n";
+    }
+    o << "\n";
+  }
   if (s.lattice) {
     const LatticeSpec& l = *s.lattice;
     o << "[lattice]\ncount = " << l.count << "\nbox_min = " << fmt(l.lo)

@@ -30,6 +30,26 @@ struct ParticleSpec {
   Vec3 position, velocity, angular_velocity;
   double radius = 0;
   int material = 0;
+  int line = 0;  // line of its [[particle]] table in the scene file (for messages), 0 = unknown
+};
+
+// Size and 64-bit FNV-1a hash of a packing file's bytes: a run's scene.toml records them, so a
+// fresh start from that scene.toml refuses a file that has changed since.
+struct PackingDigest {
+  std::uint64_t bytes = 0;
+  std::uint64_t fnv1a64 = 0;
+  bool operator==(const PackingDigest&) const = default;
+};
+
+// Grains from a file ([packing]): see packing.hpp. Read when the grains are added
+// (add_scene_grains), never when the scene is parsed, so a resumed run does not need the file.
+struct PackingSpec {
+  std::string file;             // absolute path (relative ones resolved against the scene file)
+  std::string format = "auto";  // auto, snapshot, checkpoint, csv, lammps
+  int material = 0;             // every grain of the file gets this material
+  std::optional<double> time;   // s; CSV only: which of its times (default: the last)
+  bool velocities = true;       // false: the grains start at rest
+  std::optional<PackingDigest> digest;  // when given, the file must still have it
 };
 
 // Grains generated on a cubic lattice in an axis-aligned box (test and verification scenes).
@@ -88,7 +108,11 @@ struct SceneSpec {
   int threads = 0;      // 0 = OpenMP default
   EngineSettings engine;
   std::vector<MaterialSpec> materials;
+  // Explicit grains ([[particle]] tables and the [packing] file) may start overlapping by at most
+  // this fraction of the smaller radius of the pair.
+  double max_initial_overlap = 0.05;
   std::vector<ParticleSpec> particles;
+  std::optional<PackingSpec> packing;
   std::optional<LatticeSpec> lattice;
   std::vector<PlaneSpec> planes;
   std::vector<ConeSpec> cones;

@@ -133,7 +133,9 @@ class Runner {
       read_checkpoint((dir_ / "checkpoint.h5").string(), e_, hopper_ ? &*hopper_ : nullptr, c_);
       e_.resume();
     } else {
-      add_scene_grains(spec_, e_);
+      PackingSpec packing;  // the [packing] as read: the run's scene.toml pins the file
+      add_scene_grains(spec_, e_, &packing);
+      if (spec_.packing) spec_.packing = packing;
       e_.init();
       e_.check_health();  // e.g. grains placed overlapping a wall
       spec_.engine.skin = e_.settings.skin;

@@ -4,7 +4,10 @@
 #include <cmath>
 #include <sstream>
 
+#include "contact_table.hpp"
 #include "hopper_fill.hpp"
+#include "initial_overlap.hpp"
+#include "packing.hpp"
 
 namespace hf {
 
@@ -35,12 +38,43 @@ void build_structure(const SceneSpec& s, Engine& e) {
     e.walls.cones.push_back({c.alpha_deg * kDeg, c.orifice, c.height, c.material, true});
 }
 
-void add_scene_grains(const SceneSpec& s, Engine& e) {
+void add_scene_grains(const SceneSpec& s, Engine& e, PackingSpec* resolved) {
   ParticleArrays& P = e.particles;
-  auto next_id = [&] { return static_cast<std::uint32_t>(P.size()); };
+  // Ids count on from the largest so far: 0..N-1 in order when there is no packing file.
+  std::uint64_t next = 0;
+  for (const std::uint32_t id : P.id) next = std::max<std::uint64_t>(next, id + 1ull);
+  auto take_ids = [&](std::size_t n, const std::string& what) {
+    if (next + n > kWallKeyBase) {
+      std::ostringstream m;
+      m << s.source_path << ": " << what << ": grain ids would pass 4294901759 (2^32 - 65537; "
+        << "wall keys live above): the packing file's ids leave no room for " << n << " more";
+      throw ConfigError(m.str());
+    }
+  };
+  const std::size_t first = P.size();
+  std::optional<PackingGrains> pk;
+  if (s.packing) {
+    const PackingSpec& ps = *s.packing;
+    pk = read_packing(ps, s.materials[ps.material], s.source_path);
+    const double density = s.materials[ps.material].density;
+    for (std::size_t k = 0; k < pk->size(); ++k) {
+      P.add(pk->id[k], pk->pos[k], pk->vel[k], pk->omega[k], pk->radius[k], density,
+            static_cast<std::uint8_t>(ps.material));
+      next = std::max<std::uint64_t>(next, pk->id[k] + 1ull);
+    }
+    if (resolved) {
+      *resolved = ps;
+      resolved->format = pk->format;
+      if (pk->format == "csv") resolved->time = pk->time;
+      resolved->digest = pk->digest;
+    }
+  }
+  const std::size_t first_table = P.size();
+  take_ids(s.particles.size(), "[[particle]] tables");
   for (const ParticleSpec& p : s.particles)
-    P.add(next_id(), p.position, p.velocity, p.angular_velocity, p.radius,
+    P.add(static_cast<std::uint32_t>(next++), p.position, p.velocity, p.angular_velocity, p.radius,
           s.materials[p.material].density, static_cast<std::uint8_t>(p.material));
+  const std::size_t explicit_end = P.size();
   if (s.lattice) {
     const LatticeSpec& l = *s.lattice;
     std::mt19937_64 rng(s.seed);
@@ -57,13 +91,14 @@ void add_scene_grains(const SceneSpec& s, Engine& e) {
         << "lattice.spacing";
       throw ConfigError(m.str());
     }
+    take_ids(l.count, "[lattice]");
     for (std::size_t k = 0; k < l.count; ++k) {
       const int ix = k % nx, iy = (k / nx) % ny, iz = static_cast<int>(k / (std::size_t(nx) * ny));
       const Vec3 x{l.lo.x + rmax + ix * l.spacing, l.lo.y + rmax + iy * l.spacing,
                    l.lo.z + rmax + iz * l.spacing};
       const double r = l.radius * (1 + l.radius_spread * u(rng));
       const Vec3 v{l.velocity * u(rng), l.velocity * u(rng), l.velocity * u(rng)};
-      P.add(next_id(), x, v, {}, r, s.materials[l.material].density,
+      P.add(static_cast<std::uint32_t>(next++), x, v, {}, r, s.materials[l.material].density,
             static_cast<std::uint8_t>(l.material));
     }
   }
@@ -75,16 +110,37 @@ void add_scene_grains(const SceneSpec& s, Engine& e) {
     add_hopper_grains(e, sites, h.radius, h.radius_spread, s.materials[h.material].density,
                       h.fill_velocity, s.seed, static_cast<std::uint8_t>(h.material));
   }
-  // Explicit grains must not start overlapping: that is a scene error, not physics.
-  for (std::size_t i = 0; i < s.particles.size(); ++i)
-    for (std::size_t j = i + 1; j < s.particles.size(); ++j)
-      if (norm(P.pos[i] - P.pos[j]) < P.radius[i] + P.radius[j] - 1e-12) {
-        std::ostringstream m;
-        m << s.source_path << ": key 'particle[" << j << "].position': grain " << j
-          << " overlaps grain " << i << " at the start (centres " << norm(P.pos[i] - P.pos[j])
-          << " m apart, radii sum " << P.radius[i] + P.radius[j] << " m)";
-        throw ConfigError(m.str());
+  // Explicit grains may start in contact (a settled packing), up to max_initial_overlap of the
+  // smaller radius; a deeper overlap is a scene error, not physics. (Overlaps with walls are the
+  // run's check_health after init.)
+  const std::vector<Vec3> x(P.pos.begin() + first, P.pos.begin() + explicit_end);
+  const std::vector<double> r(P.radius.begin() + first, P.radius.begin() + explicit_end);
+  if (const auto f = find_excess_overlap(x, r, s.max_initial_overlap)) {
+    auto grain = [&](std::size_t k) {
+      std::ostringstream o;
+      const std::size_t at = first + k;
+      o << "grain " << at << " (id " << P.id[at] << ", ";
+      if (at < first_table) {
+        o << pk->origin(at - first);
+      } else {
+        const std::size_t t = at - first_table;
+        o << "particle[" << t << "]";
+        if (s.particles[t].line) o << " at line " << s.particles[t].line;
       }
+      return o.str() + ")";
+    };
+    std::ostringstream m;
+    m.precision(6);
+    const double d = norm(x[f->i] - x[f->j]);
+    m << s.source_path << ": " << grain(f->i) << " and " << grain(f->j) << " start overlapping by "
+      << f->overlap << " m, " << f->relative << " of the smaller radius "
+      << std::min(r[f->i], r[f->j]) << " m (centres " << d << " m apart, radii sum "
+      << r[f->i] + r[f->j] << " m); key 'scene.max_initial_overlap' allows "
+      << s.max_initial_overlap << " of the smaller radius";
+    if (f->pairs > 1) m << " (" << f->pairs << " pairs exceed it; this is the deepest)";
+    m << ". Move the grains apart or raise scene.max_initial_overlap (below 0.2)";
+    throw ConfigError(m.str());
+  }
 }
 
 std::optional<HopperController> make_hopper_controller(const SceneSpec& s, const Engine& e) {

@@ -16,9 +16,13 @@ namespace hf {
 // Materials, walls and settings: everything but the grains (a resumed run loads those).
 void build_structure(const SceneSpec& s, Engine& e);
 
-// Adds the scene's grains (explicit, lattice, hopper fill). Throws ConfigError/GeometryError
-// when they do not fit or overlap.
-void add_scene_grains(const SceneSpec& s, Engine& e);
+// Adds the scene's grains: the [packing] file's (with their file ids), then the [[particle]]
+// tables, the lattice and the hopper fill (ids counting on from the largest so far). Throws
+// ConfigError/GeometryError when they do not fit, a packing file is bad, or explicit grains
+// (packing and [[particle]]) overlap by more than scene.max_initial_overlap. When the scene has
+// a packing and `resolved` is given, it receives the packing table as read: the format found,
+// the CSV time chosen and the file's digest (for the run's scene.toml).
+void add_scene_grains(const SceneSpec& s, Engine& e, PackingSpec* resolved = nullptr);
 
 // The hopper procedure during a run. All decisions happen on whole step numbers, so a resumed
 // run makes them at exactly the same steps.
