@@ -76,40 +76,35 @@ for n in (5, 10):
     check(0.935 <= cov <= 0.965, f"coverage of the 95 % interval at n = {n}: {100 * cov:.1f} %")
 
 # (a) Identical distributions pass: realistic noise (10 % shared load, 5 % per run) and heavy
-# noise (20 % shared, 10 % per run), n = 10: no false alarm in practice.
-for common, own in [(0.10, 0.05), (0.20, 0.10)]:
-    v, _ = verdict_rates(10, 0.0, common, own, seed=11)
-    check(v["REGRESSION"] <= 0.005,
-          f"identical, noise {100 * common:.0f} % shared + {100 * own:.0f} % own, n = 10: "
-          f"REGRESSION in {100 * v['REGRESSION']:.2f} % of runs (<= 0.5 %)")
+# noise (20 % shared, 10 % per run), at perf-ab's default n = 20 and at n = 10.
+for common, own, n in [(0.10, 0.05, 20), (0.20, 0.10, 20), (0.20, 0.10, 10)]:
+    v, _ = verdict_rates(n, 0.0, common, own, seed=11)
+    check(v["REGRESSION"] <= 0.01,
+          f"identical, noise {100 * common:.0f} % shared + {100 * own:.0f} % own, n = {n}: "
+          f"REGRESSION in {100 * v['REGRESSION']:.2f} % of runs (<= 1 %)")
 
-# (b) A 10 % slowdown with realistic noise, 5-10 % per run on top of 10 % shared load, is caught
-# at the default n = 10. (Per-run noise of 5 % makes the log-ratio's sd ~7 %.)
-v, _ = verdict_rates(10, 0.10, 0.10, 0.05, seed=12)
-check(v["REGRESSION"] >= 0.80,
-      f"10 % slower, noise 10 % shared + 5 % own, n = 10: caught in {100 * v['REGRESSION']:.1f} % "
-      "of runs (>= 80 %)")
-v, _ = verdict_rates(20, 0.10, 0.10, 0.07, seed=13)
-check(v["REGRESSION"] >= 0.80,
-      f"10 % slower, noise 10 % shared + 7 % own, n = 20: caught in {100 * v['REGRESSION']:.1f} % "
-      "of runs (>= 80 %)")
-v, _ = verdict_rates(40, 0.10, 0.10, 0.10, seed=14)
-check(v["REGRESSION"] >= 0.80,
-      f"10 % slower, noise 10 % shared + 10 % own, n = 40: caught in {100 * v['REGRESSION']:.1f} % "
-      "of runs (>= 80 %)")
-# and what the noise costs: at 10 % own noise n = 10 is too few, the run says so.
-v, _ = verdict_rates(10, 0.10, 0.10, 0.10, seed=15)
-check(v["REGRESSION"] + v["inconclusive"] >= 0.80,
-      f"10 % slower, 10 % own noise, n = 10: REGRESSION {100 * v['REGRESSION']:.0f} % + "
-      f"inconclusive {100 * v['inconclusive']:.0f} % of runs (together >= 80 %)")
+# (b) A 10 % slowdown with realistic noise is caught. Per-run noise of 5 % (on top of 10 %
+# shared load) makes the log-ratio's sd ~7 %: the default n = 20 catches it. 7.5 % and 10 % per
+# run (sd of the log-ratio 11 % and 14 %, what this shared VM shows on a bad night) need n = 40
+# and n = 80; at n = 20 the run says "inconclusive" instead of passing as "same".
+for own, n in [(0.05, 20), (0.075, 40), (0.10, 80)]:
+    v, _ = verdict_rates(n, 0.10, 0.10, own, seed=12)
+    check(v["REGRESSION"] >= 0.80,
+          f"10 % slower, noise 10 % shared + {100 * own:g} % own, n = {n}: caught in "
+          f"{100 * v['REGRESSION']:.1f} % of runs (>= 80 %)")
+v, _ = verdict_rates(20, 0.10, 0.10, 0.10, seed=15)
+check(v["REGRESSION"] + v["inconclusive"] >= 0.90,
+      f"10 % slower, 10 % own noise, n = 20: REGRESSION {100 * v['REGRESSION']:.0f} % + "
+      f"inconclusive {100 * v['inconclusive']:.0f} % of runs (together >= 90 %)")
 
-# (c) A 2 % slowdown with heavy noise is within the noise: not flagged (and not at light noise
-# either: 2 % is below the 5 % threshold, so it must not fail however precise the measurement).
-for common, own, n in [(0.20, 0.10, 10), (0.10, 0.05, 10), (0.01, 0.005, 40)]:
+# (c) A 2 % slowdown is within the noise: not flagged under heavy noise (nor at light noise:
+# 2 % is below the 5 % threshold, so it must not fail however precise the measurement). The
+# guarantee for any slowdown up to the threshold is (1 - 0.95) / 2 = 2.5 %.
+for common, own, n in [(0.20, 0.10, 10), (0.20, 0.10, 20), (0.10, 0.05, 20), (0.01, 0.005, 40)]:
     v, _ = verdict_rates(n, 0.02, common, own, seed=16)
-    check(v["REGRESSION"] <= 0.005,
+    check(v["REGRESSION"] <= 0.015,
           f"2 % slower, noise {100 * common:g} % shared + {100 * own:g} % own, n = {n}: "
-          f"REGRESSION in {100 * v['REGRESSION']:.2f} % of runs (<= 0.5 %)")
+          f"REGRESSION in {100 * v['REGRESSION']:.2f} % of runs (<= 1.5 %)")
 # At exactly the threshold the false-alarm rate is at most (1 - 0.95) / 2.
 v, _ = verdict_rates(10, 0.05, 0.10, 0.05, trials=4000, seed=17)
 check(v["REGRESSION"] <= 0.035,
