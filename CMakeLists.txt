@@ -66,4 +66,56 @@ if(HOPPERFLOW_BUILD_BENCH)
   add_executable(hf_bench ${HF_BENCH_SOURCES})
   target_link_libraries(hf_bench PRIVATE hf_core benchmark::benchmark)
   set_target_properties(hf_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+  # A deliberately slowed benchmark, to test the regression check (bench/inject_delay.hpp):
+  # -DHOPPERFLOW_BENCH_INJECT_DELAY_US=200 makes every timed step of hf_bench busy-wait 200 us.
+  # The header is force-included, so the benchmark loops need only `hf_bench_inject_delay();`.
+  set(HOPPERFLOW_BENCH_INJECT_DELAY_US "" CACHE STRING
+      "Microseconds of busy-waiting added to each timed step of hf_bench (empty: none)")
+  set(HF_INJECT_DELAY_HEADER ${CMAKE_CURRENT_SOURCE_DIR}/bench/inject_delay.hpp)
+  target_compile_options(hf_bench PRIVATE -include ${HF_INJECT_DELAY_HEADER})
+  if(NOT HOPPERFLOW_BENCH_INJECT_DELAY_US STREQUAL "")
+    if(NOT HOPPERFLOW_BENCH_INJECT_DELAY_US MATCHES "^[0-9]+(\\.[0-9]*)?$")
+      message(FATAL_ERROR "HOPPERFLOW_BENCH_INJECT_DELAY_US='${HOPPERFLOW_BENCH_INJECT_DELAY_US}' "
+                          "is not a number of microseconds")
+    endif()
+    target_compile_definitions(hf_bench
+                               PRIVATE HOPPERFLOW_BENCH_INJECT_DELAY_US=${HOPPERFLOW_BENCH_INJECT_DELAY_US})
+    message(STATUS "hf_bench: ${HOPPERFLOW_BENCH_INJECT_DELAY_US} us injected into each step")
+  endif()
+  # hf_bench_slow: the same benchmark with the delay compiled in, for the perf-ab end-to-end test
+  # (built with the tests; its delay is overridden at run time by HF_BENCH_INJECT_DELAY_US).
+  if(HOPPERFLOW_BUILD_TESTS)
+    set(HOPPERFLOW_BENCH_SLOW_DELAY_US 1000 CACHE STRING
+        "Default microseconds of busy-waiting per step in hf_bench_slow")
+    add_executable(hf_bench_slow ${HF_BENCH_SOURCES})
+    target_link_libraries(hf_bench_slow PRIVATE hf_core benchmark::benchmark)
+    target_compile_options(hf_bench_slow PRIVATE -include ${HF_INJECT_DELAY_HEADER})
+    target_compile_definitions(hf_bench_slow
+                               PRIVATE HOPPERFLOW_BENCH_INJECT_DELAY_US=${HOPPERFLOW_BENCH_SLOW_DELAY_US})
+    set_target_properties(hf_bench_slow PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+  endif()
+endif()
+
+# Tests of the nightly performance regression check (scripts/perf-ab), label "perfab":
+#   perfab_stats           the statistics and the command line on synthetic data (seconds)
+#   perfab_e2e_identical   hf_bench against hf_bench_slow with no delay: must pass (exit 0)
+#   perfab_e2e_slowed      hf_bench against hf_bench_slow with a delay of half a step: must
+#                          be caught (exit 1); skipped (77) while the benchmark lacks the hook
+# The end-to-end tests time benchmarks, so they run alone (RUN_SERIAL). They share perf-ab's
+# benchmark input state (~/.cache/hopperflow-perfab/bench-input/), made once per machine.
+if(HOPPERFLOW_BUILD_TESTS)
+  find_program(HF_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)  # Debian's, with numpy
+  find_program(HF_PYTHON3 python3)
+  set(HF_PERFAB_TEST ${CMAKE_CURRENT_SOURCE_DIR}/tests/perfab)
+  add_test(NAME perfab_stats COMMAND ${HF_PYTHON3} ${HF_PERFAB_TEST}/test_perfab_stats.py)
+  set_tests_properties(perfab_stats PROPERTIES LABELS perfab TIMEOUT 120)
+  if(HOPPERFLOW_BUILD_BENCH)
+    foreach(mode identical slowed)
+      add_test(NAME perfab_e2e_${mode}
+               COMMAND ${HF_PYTHON3} ${HF_PERFAB_TEST}/test_perfab_e2e.py --mode ${mode}
+                       --bench $<TARGET_FILE:hf_bench> --slow $<TARGET_FILE:hf_bench_slow>)
+      set_tests_properties(perfab_e2e_${mode} PROPERTIES LABELS perfab RUN_SERIAL TRUE
+                                                         TIMEOUT 1200 SKIP_RETURN_CODE 77)
+    endforeach()
+  endif()
 endif()
