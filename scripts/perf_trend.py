@@ -79,8 +79,9 @@ def main():
     annotated = set()
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(10, 7.5), sharex=True,
                                    gridspec_kw={"height_ratios": [1, 1]})
-    span = (runs[-1]["_date"] - runs[0]["_date"]).total_seconds() or 3600.0
+    span = max((runs[-1]["_date"] - runs[0]["_date"]).total_seconds(), 86400.0)
     offset = datetime.timedelta(seconds=0.004 * span)  # thread counts side by side
+    pad = datetime.timedelta(seconds=0.05 * span)
     for i, t in enumerate(threads):
         sel = [r for r in runs if t in r["results"]]
         x = [r["_date"] + (i - (len(threads) - 1) / 2) * offset for r in sel]
@@ -120,6 +121,7 @@ def main():
     ax2.set_ylabel(f"{unit} (median)")
     ax2.legend(loc="best", fontsize=7, ncol=2)
     ax2.grid(alpha=0.3)
+    ax2.set_xlim(runs[0]["_date"] - pad, runs[-1]["_date"] + pad)
     ax2.xaxis.set_major_formatter(mdates.ConciseDateFormatter(ax2.xaxis.get_major_locator()))
     hosts = sorted({r.get("host", "?") for r in runs})
     fig.suptitle(f"hopperflow nightly performance: {len(runs)} perf-ab runs on {', '.join(hosts)}; "

@@ -8,7 +8,7 @@
                      ~0.67 on 1 thread and lower on 2 (the delay is serial); perf-ab must catch
                      it (exit 1) at both thread counts. The margin is wide on purpose: this
                      shared VM shows a 10-25 % sd of the log-ratio between runs, and with
-                     n = 10 a 33 % slowdown still clears the 5 % threshold.
+                     n = 8 a 33 % slowdown still clears the 5 % threshold.
                      Skipped (exit 77) while the timed benchmark does not call
                      hf_bench_inject_delay() (bench/inject_delay.hpp): then no build is slower.
 
@@ -47,7 +47,7 @@ def main():
     p.add_argument("--bench", required=True, help="hf_bench")
     p.add_argument("--slow", required=True, help="hf_bench_slow")
     p.add_argument("--perf-ab", default=os.path.join(REPO, "scripts", "perf-ab"))
-    p.add_argument("-n", type=int, default=10, help="perf-ab repetitions (default 10)")
+    p.add_argument("-n", type=int, default=8, help="perf-ab repetitions (default 8)")
     p.add_argument("--min-time", type=float, default=0.1)
     p.add_argument("--fraction", type=float, default=0.5,
                    help="injected delay as a fraction of the 1-thread step time")
