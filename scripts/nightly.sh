@@ -17,8 +17,8 @@
 #   DIR/nightly-last.json    the last run's full result
 # HEAD becomes the good commit when perf-ab passes and HEAD is not significantly slower
 # (verdict "same" or "faster" at every thread count). A pass that is "slower" (significantly,
-# but by less than the threshold) or "inconclusive" keeps the old base, so that small slowdowns
-# on consecutive nights add up against it instead of each passing alone.
+# but by less than the threshold), "inconclusive" or "unconfirmed" keeps the old base, so that
+# small slowdowns on consecutive nights add up against it instead of each passing alone.
 #
 # Exit status: 0 no regression; 1 HEAD is slower than the base beyond the noise (perf-ab's
 # verdict REGRESSION; the good commit is kept); 2 error (no base commit, build or benchmark
@@ -90,7 +90,7 @@ print(" ".join(sorted({v["verdict"] for v in r.values()})))' "$last") || exit 2
 if [ $accept -eq 1 ]; then
   echo "$head" > "$state.tmp" && mv "$state.tmp" "$state"
   echo "nightly: HEAD ${head:0:10} recorded as the good commit (--accept; verdicts: $verdicts)"
-elif [ $rc -eq 0 ] && [[ ! " $verdicts " =~ \ (slower|inconclusive)\  ]]; then
+elif [ $rc -eq 0 ] && [[ ! " $verdicts " =~ \ (slower|inconclusive|unconfirmed)\  ]]; then
   echo "$head" > "$state.tmp" && mv "$state.tmp" "$state"
   echo "nightly: pass; HEAD ${head:0:10} recorded as the good commit"
 elif [ $rc -eq 0 ]; then
