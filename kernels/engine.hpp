@@ -17,9 +17,11 @@
 
 #include "contact_law.hpp"
 #include "contact_table.hpp"
+#include "finish.hpp"
 #include "forces.hpp"
 #include "integrators.hpp"
 #include "neighbor.hpp"
+#include "pair_avx512.hpp"
 #include "pair_chunked.hpp"
 #include "particles.hpp"
 #include "schedule.hpp"
@@ -51,9 +53,27 @@ void pair_block_generic(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
 }
 #if defined(__x86_64__) && defined(__GNUC__)
 template <class Law, class Mat>
-__attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,prefer-vector-width=512"))) void
-pair_block_avx512(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt, int b) {
-  pair_block_chunked<Law>(P, nl, mat, dt, b);
+HF_TARGET_AVX512 void pair_block_avx512(ParticleArrays& P, NeighborList& nl, const Mat& mat,
+                                        double dt, int b) {
+  if constexpr (std::is_same_v<Mat, UniformMaterial>)
+    avx512::pair_block<Law>(P, nl, mat, dt, b);
+  else
+    pair_block_chunked<Law>(P, nl, mat, dt, b);
+}
+#endif
+
+template <class Law, Integrator kInt, class Mat>
+int finish_layer_generic(ParticleArrays& P, NeighborList& nl, const WallSet& walls, WallContacts& W,
+                         const Mat& mat, double dt, Vec3 g, int L, bool next, Vec3* a_new,
+                         Vec3* w_new) {
+  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new);
+}
+#if defined(__x86_64__) && defined(__GNUC__)
+template <class Law, Integrator kInt, class Mat>
+HF_TARGET_AVX512 int finish_layer_avx512(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
+                                         WallContacts& W, const Mat& mat, double dt, Vec3 g, int L,
+                                         bool next, Vec3* a_new, Vec3* w_new) {
+  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new);
 }
 #endif
 
@@ -182,6 +202,12 @@ class Engine {
     int v[2] = {0, 0};
   };
   std::vector<MovedFlag> moved_;
+  // Per thread: the new accelerations of the layer being finished (finish.hpp).
+  struct LayerScratch {
+    std::vector<Vec3> a_new, w_new;
+  };
+  std::vector<LayerScratch> scratch_;
+  long planned_for_ = -1;  // the list build (neighbors.rebuilds) the schedule was planned for
 
   template <class Law, class Mat>
   static void eval_forces(Engine& e, double dt) {
@@ -208,32 +234,34 @@ class Engine {
                 1.0 * (nl.layer_begin[b + 1] - nl.layer_begin[b]) +
                 1.0 * (wall_contacts.layer_begin[b + 1] - wall_contacts.layer_begin[b]);
     schedule_.plan(cost, nthreads);
+    planned_for_ = nl.rebuilds;
     if (moved_.size() < std::size_t(nthreads)) moved_.resize(nthreads);
+    std::size_t widest = 1;
+    for (int b = 0; b < nl.blocks(); ++b)
+      widest = std::max<std::size_t>(widest, nl.layer_begin[b + 1] - nl.layer_begin[b]);
+    scratch_.resize(std::max<std::size_t>(scratch_.size(), nthreads));
+    for (LayerScratch& sc : scratch_)
+      if (sc.a_new.size() < widest) {
+        sc.a_new.resize(widest);
+        sc.w_new.resize(widest);
+      }
   }
 
-  // Finishes layer L: each grain's total force (block sums, walls), the end of its step and, if
-  // another step follows, the start of that one with the skin check.
+  // Finishes layer L (finish.hpp) with this thread's scratch; ORs the skin check into `moved`.
   template <class Law, Integrator kInt, class Mat>
-  static void finish_layer(Engine& e, const Mat& mat, int L, bool next, int& moved) {
-    constexpr bool rot = Law::TangentialLaw::kHasFriction;
-    ParticleArrays& P = e.particles;
-    NeighborList& nl = e.neighbors;
-    const double dt = e.settings.dt;
-    const Vec3 g = e.settings.gravity;
-    const double lim2 = 0.25 * nl.skin * nl.skin;
-    std::size_t c = e.wall_contacts.layer_begin[L];
-    const std::size_t c_end = e.wall_contacts.layer_begin[L + 1];
-    int over = 0;
-    for (std::size_t k = nl.layer_begin[L]; k < nl.layer_begin[L + 1]; ++k) {
-      grain_force<Law>(P, nl, e.walls, e.wall_contacts, mat, dt, k, c, c_end, P.force[k],
-                       P.torque[k]);
-      end_step<kInt, rot>(P, k, dt, g);
-      if (next) {
-        begin_step<kInt, rot>(P, k, dt);
-        over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
-      }
+  static void finish_layer(Engine& e, const Mat& mat, int L, bool next, int tid, int& moved) {
+    LayerScratch& sc = e.scratch_[tid];
+#if defined(__x86_64__) && defined(__GNUC__)
+    if (e.settings.isa == Isa::kAvx512) {
+      moved |= finish_layer_avx512<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
+                                              mat, e.settings.dt, e.settings.gravity, L, next,
+                                              sc.a_new.data(), sc.w_new.data());
+      return;
     }
-    moved |= over;
+#endif
+    moved |= finish_layer_generic<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
+                                             mat, e.settings.dt, e.settings.gravity, L, next,
+                                             sc.a_new.data(), sc.w_new.data());
   }
 
   // nsteps steps in one parallel region: the first step starts with a prediction pass; each
@@ -261,14 +289,15 @@ class Engine {
         if (have_ref) over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
       }
       e.moved_[tid].v[0] = over;
-      if (tid == 0 && e.schedule_.threads() == nt) e.schedule_.reset_claims(0);  // step 0's
+      if (tid == 0 && e.schedule_.threads() == nt && e.planned_for_ == nl.rebuilds)
+        e.schedule_.reset_claims(0);  // step 0's
 #pragma omp barrier
       for (long s = 0; s < nsteps; ++s) {
         const int par = static_cast<int>(s & 1);
         int rebuild = 0;
         for (int t = 0; t < nt; ++t) rebuild |= e.moved_[t].v[par];
         if (rebuild) nl.build(P, e.walls, e.wall_contacts, e.table);
-        if (rebuild || e.schedule_.threads() != nt || e.schedule_.blocks() != nl.blocks()) {
+        if (rebuild || e.schedule_.threads() != nt || e.planned_for_ != nl.rebuilds) {
 #pragma omp barrier
 #pragma omp single
           e.plan_schedule(nt);
@@ -284,9 +313,9 @@ class Engine {
           else
 #endif
             pair_block_generic<Law>(P, nl, mat, dt, b);
-          if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, moved);
+          if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, tid, moved);
           if (b + 1 < nl.blocks() && e.schedule_.arrive(b + 1))
-            finish_layer<Law, kInt>(e, mat, b + 1, next, moved);
+            finish_layer<Law, kInt>(e, mat, b + 1, next, tid, moved);
         }
         e.moved_[tid].v[par ^ 1] = moved;
 #pragma omp barrier

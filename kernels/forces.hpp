@@ -29,52 +29,51 @@ struct MaterialTable {
   const PairParams& pair(std::uint8_t a, std::uint8_t b) const { return t->get(a, b); }
 };
 
-// Grain-grain contacts of block b (pairs with the lower grain in layer b).
+// Grain-grain contact of pair p: the force and torques of the law, added into the two grains'
+// sums (the plain per-pair kernel; the chunked kernels reproduce it to the bit). j at or above
+// `split` lies in the next layer: its sum from this block is its down-side one.
 template <class Law, class Mat>
-inline void pair_block(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt, int b) {
+HF_INLINE void pair_one(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt,
+                        std::uint32_t p, std::uint32_t split) {
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
-  const Pair* pairs = nl.pairs.data();
-  const double* sqrt_reff = nl.sqrt_reff.data();
-  Vec3* zeta = nl.zeta.data();
-  std::uint8_t* touching = nl.touching.data();
+  const std::uint32_t i = nl.pairs[p].i, j = nl.pairs[p].j;
   const Vec3* pos = P.pos.data();
-  const Vec3* vel = P.vel.data();
-  const Vec3* omega = P.omega.data();
   const double* radius = P.radius.data();
-  const std::uint8_t* material = P.material.data();
+  const Vec3 dx = pos[j] - pos[i];
+  const double d2 = norm2(dx), rsum = radius[i] + radius[j];
+  if (d2 >= rsum * rsum) {
+    if (nl.touching[p]) {  // the contact has ended: its history goes with it
+      nl.touching[p] = kApart;
+      nl.zeta[p] = Vec3{};
+    }
+    return;
+  }
+  const double d = std::sqrt(d2);
+  const Vec3 nrm = (1.0 / d) * dx;
+  const double xi = rsum - d;
+  const double ai = radius[i] - 0.5 * xi, aj = radius[j] - 0.5 * xi;
+  Vec3 v_rel = P.vel[j] - P.vel[i];
+  if constexpr (kFriction) v_rel -= cross(ai * P.omega[i] + aj * P.omega[j], nrm);
+  const ContactForce c = contact_force<Law>(mat.pair(P.material[i], P.material[j]), nrm, xi, v_rel,
+                                            nl.sqrt_reff[p], dt, nl.zeta[p], nl.touching[p]);
   Vec3* acc_f = nl.acc.force.data();
   Vec3* acc_t = nl.acc.torque.data();
-  const std::size_t n = P.size();
-  // j at or above `split` lies in the next layer: its sum from this block is its down-side one.
-  const std::uint32_t split = nl.layer_begin[b + 1];
-  for (std::uint32_t p = nl.block_begin[b]; p < nl.block_begin[b + 1]; ++p) {
-    const std::uint32_t i = pairs[p].i, j = pairs[p].j;
-    const Vec3 dx = pos[j] - pos[i];
-    const double d2 = norm2(dx), rsum = radius[i] + radius[j];
-    if (d2 >= rsum * rsum) {
-      if (touching[p]) {  // the contact has ended: its history goes with it
-        touching[p] = kApart;
-        zeta[p] = Vec3{};
-      }
-      continue;
-    }
-    const double d = std::sqrt(d2);
-    const Vec3 nrm = (1.0 / d) * dx;
-    const double xi = rsum - d;
-    const double ai = radius[i] - 0.5 * xi, aj = radius[j] - 0.5 * xi;
-    Vec3 v_rel = vel[j] - vel[i];
-    if constexpr (kFriction) v_rel -= cross(ai * omega[i] + aj * omega[j], nrm);
-    const ContactForce c = contact_force<Law>(mat.pair(material[i], material[j]), nrm, xi, v_rel,
-                                              sqrt_reff[p], dt, zeta[p], touching[p]);
-    const std::size_t js = j + (j >= split ? n : 0);
-    acc_f[js] += c.force;
-    acc_f[i] -= c.force;
-    if constexpr (kFriction) {
-      const Vec3 t = cross(nrm, c.ft);
-      acc_t[i] -= ai * t;
-      acc_t[js] -= aj * t;
-    }
+  const std::size_t js = j + (j >= split ? P.size() : 0);
+  acc_f[js] += c.force;
+  acc_f[i] -= c.force;
+  if constexpr (kFriction) {
+    const Vec3 t = cross(nrm, c.ft);
+    acc_t[i] -= ai * t;
+    acc_t[js] -= aj * t;
   }
+}
+
+// Grain-grain contacts of block b (pairs with the lower grain in layer b), one by one.
+template <class Law, class Mat>
+inline void pair_block(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt, int b) {
+  const std::uint32_t split = nl.layer_begin[b + 1];
+  for (std::uint32_t p = nl.block_begin[b]; p < nl.block_begin[b + 1]; ++p)
+    pair_one<Law>(P, nl, mat, dt, p, split);
 }
 
 // Contact of grain k with wall candidate c; subtracts the wall's force and torque on the grain

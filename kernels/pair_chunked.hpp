@@ -25,9 +25,20 @@ namespace hf {
 
 inline constexpr int kLanes = 8;
 
+// The running sums of the lower grain i of the pairs being written back (see pair_chunk).
+struct LowerGrainSums {
+  std::uint32_t i = ~0u;
+  Vec3 f, t;
+  HF_INLINE void flush(Vec3* acc_f, Vec3* acc_t) const {
+    if (i == ~0u) return;
+    acc_f[i] = f;
+    acc_t[i] = t;
+  }
+};
+
 template <class Law, class Mat>
 HF_INLINE void pair_chunk(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt,
-                          std::uint32_t p0, int count, std::uint32_t split) {
+                          std::uint32_t p0, int count, std::uint32_t split, LowerGrainSums& run) {
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
   constexpr bool kUniform = std::is_same_v<Mat, UniformMaterial>;
@@ -173,34 +184,61 @@ HF_INLINE void pair_chunk(ParticleArrays& P, NeighborList& nl, const Mat& mat, d
     }
   }
 
-  // Write back in pair order: histories, then the two grains' sums.
-  for (int l = 0; l < count; ++l) {
-    const std::uint32_t p = p0 + l;
-    if (touch[l] == 0.0) {
-      if (touching[p]) {
-        touching[p] = kApart;
-        zeta[p] = Vec3{};
-      }
-      continue;
-    }
-    const std::uint32_t i = I[l], j = J[l];
-    const Vec3 nrm{nx[l], ny[l], nz[l]};
-    Vec3 force = fn[l] * nrm;
-    const std::size_t js = j + (j >= split ? n : 0);
+  // Per lane: the force on j, and the torque terms of both grains; exactly zero for a pair
+  // apart. Adding an exact +0 changes no sum: a sum that starts at +0 never becomes -0.
+  alignas(64) double fx[K], fy[K], fz[K], tix[K], tiy[K], tiz[K], tjx[K], tjy[K], tjz[K];
+#pragma omp simd
+  for (int l = 0; l < K; ++l) {
+    const bool on = touch[l] != 0.0;
+    double Fx = fn[l] * nx[l], Fy = fn[l] * ny[l], Fz = fn[l] * nz[l];
     if constexpr (kFriction) {
-      const Vec3 ft{ftx[l], fty[l], ftz[l]};
-      force += ft;
-      zeta[p] = {zx[l], zy[l], zz[l]};
-      touching[p] = sliding[l] != 0.0 ? kSliding : kSticking;
-      acc_f[js] += force;
-      acc_f[i] -= force;
-      const Vec3 t = cross(nrm, ft);
-      acc_t[i] -= ai[l] * t;
-      acc_t[js] -= aj[l] * t;
+      Fx += ftx[l];
+      Fy += fty[l];
+      Fz += ftz[l];
+      const double tx = ny[l] * ftz[l] - nz[l] * fty[l], ty = nz[l] * ftx[l] - nx[l] * ftz[l],
+                   tz = nx[l] * fty[l] - ny[l] * ftx[l];  // n x F_t
+      const double ax = ai[l] * tx, ay = ai[l] * ty, az = ai[l] * tz;
+      const double bx = aj[l] * tx, by = aj[l] * ty, bz = aj[l] * tz;
+      tix[l] = on ? ax : 0.0;
+      tiy[l] = on ? ay : 0.0;
+      tiz[l] = on ? az : 0.0;
+      tjx[l] = on ? bx : 0.0;
+      tjy[l] = on ? by : 0.0;
+      tjz[l] = on ? bz : 0.0;
+    }
+    fx[l] = on ? Fx : 0.0;
+    fy[l] = on ? Fy : 0.0;
+    fz[l] = on ? Fz : 0.0;
+  }
+  // Histories: a pair apart has none (its spring is zero while apart, so writing zero is what
+  // the per-pair kernel leaves too).
+  for (int l = 0; l < count; ++l) {
+    const bool on = touch[l] != 0.0;
+    if constexpr (kFriction) {
+      zeta[p0 + l] = on ? Vec3{zx[l], zy[l], zz[l]} : Vec3{};
+      touching[p0 + l] = on ? (sliding[l] != 0.0 ? kSliding : kSticking) : kApart;
     } else {
-      touching[p] = kSticking;
-      acc_f[js] += force;
-      acc_f[i] -= force;
+      touching[p0 + l] = on ? kSticking : kApart;
+    }
+  }
+  // The sums, in pair order. Pairs are sorted by i, so grain i's sums stay in registers for its
+  // whole run of pairs (the same additions in the same order); j's go to memory. No j equals a
+  // live i: j > i, and an i-run begins only after every pair with that grain as j.
+  for (int l = 0; l < count; ++l) {
+    if (I[l] != run.i) {
+      run.flush(acc_f, acc_t);
+      run.i = I[l];
+      run.f = acc_f[run.i];
+      run.t = acc_t[run.i];
+    }
+    const std::uint32_t j = J[l];
+    const std::size_t js = j + (j >= split ? n : 0);
+    const Vec3 F{fx[l], fy[l], fz[l]};
+    acc_f[js] += F;
+    run.f -= F;
+    if constexpr (kFriction) {
+      run.t -= Vec3{tix[l], tiy[l], tiz[l]};
+      acc_t[js] -= Vec3{tjx[l], tjy[l], tjz[l]};
     }
   }
 }
@@ -211,9 +249,11 @@ HF_INLINE void pair_block_chunked(ParticleArrays& P, NeighborList& nl, const Mat
                                   int b) {
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
+  LowerGrainSums run;
   for (std::uint32_t p0 = nl.block_begin[b]; p0 < p1; p0 += kLanes)
     pair_chunk<Law>(P, nl, mat, dt, p0, static_cast<int>(std::min<std::uint32_t>(kLanes, p1 - p0)),
-                    split);
+                    split, run);
+  run.flush(nl.acc.force.data(), nl.acc.torque.data());
 }
 
 }  // namespace hf

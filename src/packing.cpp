@@ -199,8 +199,9 @@ void read_hdf5(Reader& rd, const std::string& path) {
     } catch (const IoError&) {
       rd.fail("attribute format", "missing: not a hopperflow file");
     }
-    const std::string want = ckpt ? "hopperflow-checkpoint-1" : "hopperflow-snapshot-1";
-    if (format != want)
+    // Checkpoints of format 1 and 2 hold the same particles_* datasets read here.
+    const std::string want = ckpt ? "hopperflow-checkpoint-2" : "hopperflow-snapshot-1";
+    if (format != want && !(ckpt && format == "hopperflow-checkpoint-1"))
       rd.fail("attribute format", "is \"" + format + "\", expected \"" + want + "\"");
     if (ckpt) {
       rd.g.time = static_cast<double>(h5::read_attr_int(f, "step")) * h5::read_attr_double(f, "dt");
@@ -578,7 +579,7 @@ PackingGrains read_packing(const PackingSpec& p, const MaterialSpec& material,
       }
       if (attr == "hopperflow-snapshot-1")
         format = "snapshot";
-      else if (attr == "hopperflow-checkpoint-1")
+      else if (attr == "hopperflow-checkpoint-2" || attr == "hopperflow-checkpoint-1")
         format = "checkpoint";
       else
         rd.fail("attribute format", "is \"" + attr +

@@ -756,7 +756,7 @@ std::vector<BadH5> bad_h5_files() {
        "notckpt.h5",
        [](hid_t f) { good_snapshot(f); },
        {"hopperflow checkpoint", "attribute format", "\"hopperflow-snapshot-1\"",
-        "expected \"hopperflow-checkpoint-1\""},
+        "expected \"hopperflow-checkpoint-2\""},
        "format = \"checkpoint\"\n"},
       {"other HDF5 file",
        "other.h5",
@@ -766,7 +766,7 @@ std::vector<BadH5> bad_h5_files() {
       {"checkpoint without particles_vel",
        "ckpt.h5",
        [](hid_t f) {
-         h5::write_attr_string(f, "format", "hopperflow-checkpoint-1");
+         h5::write_attr_string(f, "format", "hopperflow-checkpoint-2");
          h5::write_attr_int(f, "step", 10);
          h5::write_attr_double(f, "dt", 1e-6);
          const std::uint32_t id[1] = {0};
