@@ -25,6 +25,7 @@
 #include "pair_chunked.hpp"
 #include "particles.hpp"
 #include "schedule.hpp"
+#include "step_profile.hpp"
 #include "walls.hpp"
 
 namespace hf {
@@ -65,15 +66,16 @@ HF_TARGET_AVX512 void pair_block_avx512(ParticleArrays& P, NeighborList& nl, con
 template <class Law, Integrator kInt, class Mat>
 int finish_layer_generic(ParticleArrays& P, NeighborList& nl, const WallSet& walls, WallContacts& W,
                          const Mat& mat, double dt, Vec3 g, int L, bool next, Vec3* a_new,
-                         Vec3* w_new) {
-  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new);
+                         Vec3* w_new, StepProfile::Thread* prof) {
+  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new, prof);
 }
 #if defined(__x86_64__) && defined(__GNUC__)
 template <class Law, Integrator kInt, class Mat>
 HF_TARGET_AVX512 int finish_layer_avx512(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
                                          WallContacts& W, const Mat& mat, double dt, Vec3 g, int L,
-                                         bool next, Vec3* a_new, Vec3* w_new) {
-  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new);
+                                         bool next, Vec3* a_new, Vec3* w_new,
+                                         StepProfile::Thread* prof) {
+  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new, prof);
 }
 #endif
 
@@ -167,6 +169,12 @@ class Engine {
     if (nsteps > 0) run_fn_(*this, nsteps);
   }
 
+  // Per-phase wall time of the steps while `on` (see step_profile.hpp).
+  struct {
+    bool on = false;
+    StepProfile data;
+  } profile;
+
   // Throws NumericalBlowup if the state is no longer physical. Cheap enough for every output.
   void check_health() const { check_health(diagnostics()); }
   void check_health(const Diagnostics& d) const;
@@ -249,19 +257,20 @@ class Engine {
 
   // Finishes layer L (finish.hpp) with this thread's scratch; ORs the skin check into `moved`.
   template <class Law, Integrator kInt, class Mat>
-  static void finish_layer(Engine& e, const Mat& mat, int L, bool next, int tid, int& moved) {
+  static void finish_layer(Engine& e, const Mat& mat, int L, bool next, int tid, int& moved,
+                           StepProfile::Thread* prof) {
     LayerScratch& sc = e.scratch_[tid];
 #if defined(__x86_64__) && defined(__GNUC__)
     if (e.settings.isa == Isa::kAvx512) {
       moved |= finish_layer_avx512<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
                                               mat, e.settings.dt, e.settings.gravity, L, next,
-                                              sc.a_new.data(), sc.w_new.data());
+                                              sc.a_new.data(), sc.w_new.data(), prof);
       return;
     }
 #endif
     moved |= finish_layer_generic<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
                                              mat, e.settings.dt, e.settings.gravity, L, next,
-                                             sc.a_new.data(), sc.w_new.data());
+                                             sc.a_new.data(), sc.w_new.data(), prof);
   }
 
   // nsteps steps in one parallel region: the first step starts with a prediction pass; each
@@ -281,9 +290,14 @@ class Engine {
     {
       const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
 #pragma omp single
-      if (e.moved_.size() < std::size_t(nt)) e.moved_.resize(nt);
+      {
+        if (e.moved_.size() < std::size_t(nt)) e.moved_.resize(nt);
+        if (e.profile.on && int(e.profile.data.threads.size()) != nt) e.profile.data.reset(nt);
+      }
+      StepProfile::Thread* prof = e.profile.on ? &e.profile.data.threads[tid] : nullptr;
+      double t = prof ? StepProfile::now() : 0.0;
       int over = have_ref ? 0 : 1;
-#pragma omp for schedule(static)
+#pragma omp for schedule(static) nowait
       for (std::size_t k = 0; k < n; ++k) {
         begin_step<kInt, rot>(P, k, dt);
         if (have_ref) over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
@@ -291,16 +305,19 @@ class Engine {
       e.moved_[tid].v[0] = over;
       if (tid == 0 && e.schedule_.threads() == nt && e.planned_for_ == nl.rebuilds)
         e.schedule_.reset_claims(0);  // step 0's
+      profile_mark(prof, StepProfile::kPredict, t);
 #pragma omp barrier
+      profile_mark(prof, StepProfile::kWait, t);
       for (long s = 0; s < nsteps; ++s) {
         const int par = static_cast<int>(s & 1);
         int rebuild = 0;
-        for (int t = 0; t < nt; ++t) rebuild |= e.moved_[t].v[par];
+        for (int q = 0; q < nt; ++q) rebuild |= e.moved_[q].v[par];
         if (rebuild) nl.build(P, e.walls, e.wall_contacts, e.table);
         if (rebuild || e.schedule_.threads() != nt || e.planned_for_ != nl.rebuilds) {
 #pragma omp barrier
 #pragma omp single
           e.plan_schedule(nt);
+          profile_mark(prof, StepProfile::kRebuild, t);
         } else if (tid == 0) {
           e.schedule_.reset_claims(par ^ 1);  // used at step s + 1, after this step's barrier
         }
@@ -313,14 +330,18 @@ class Engine {
           else
 #endif
             pair_block_generic<Law>(P, nl, mat, dt, b);
-          if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, tid, moved);
+          profile_mark(prof, StepProfile::kPairs, t);
+          if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, tid, moved, prof);
           if (b + 1 < nl.blocks() && e.schedule_.arrive(b + 1))
-            finish_layer<Law, kInt>(e, mat, b + 1, next, tid, moved);
+            finish_layer<Law, kInt>(e, mat, b + 1, next, tid, moved, prof);
+          if (prof) t = StepProfile::now();
         }
         e.moved_[tid].v[par ^ 1] = moved;
 #pragma omp barrier
+        profile_mark(prof, StepProfile::kWait, t);
       }
     }
+    if (e.profile.on) e.profile.data.steps += nsteps;
     e.step_count += nsteps;
   }
 

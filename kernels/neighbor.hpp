@@ -352,7 +352,7 @@ class NeighborList {
 
   // Pairs of block L: i in layer L (ascending), partners j > i within reach in the 3 x 3 cells
   // around i's in layers L and L + 1, ascending.
-  void list_layer_pairs(const ParticleArrays& P, int L, std::vector<std::uint32_t>& cand) {
+  void list_layer_pairs(const ParticleArrays& P, int L, std::vector<std::uint32_t>& cells) {
     std::vector<Pair>& out = layer_pairs_[L];
     out.clear();
     const std::size_t base = std::size_t(L) * nuv_;
@@ -360,27 +360,29 @@ class NeighborList {
       const std::uint32_t s0 = cell_start_[base + r], s1 = cell_start_[base + r + 1];
       if (s0 == s1) continue;
       const int u = static_cast<int>(cell_uv_[r]) / nv_, v = static_cast<int>(cell_uv_[r]) % nv_;
-      for (std::uint32_t i = s0; i < s1; ++i) {
-        cand.clear();
-        for (int layer = L; layer <= std::min(L + 1, nlayers_ - 1); ++layer)
-          for (int du = -1; du <= 1; ++du) {
-            const int uu = u + du;
-            if (uu < 0 || uu >= nu_) continue;
-            for (int dv = -1; dv <= 1; ++dv) {
-              const int vv = v + dv;
-              if (vv < 0 || vv >= nv_) continue;
-              const std::size_t c = std::size_t(layer) * nuv_ + rank_[uu * nv_ + vv];
-              for (std::uint32_t j = std::max(cell_start_[c], i + 1); j < cell_start_[c + 1]; ++j)
-                cand.push_back(j);
-            }
+      // The up to 18 cells around (u, v) in layers L and L + 1, in storage order: each cell is
+      // one contiguous range of grains, so walking them in order lists partners ascending.
+      cells.clear();
+      for (int layer = L; layer <= std::min(L + 1, nlayers_ - 1); ++layer)
+        for (int du = -1; du <= 1; ++du) {
+          const int uu = u + du;
+          if (uu < 0 || uu >= nu_) continue;
+          for (int dv = -1; dv <= 1; ++dv) {
+            const int vv = v + dv;
+            if (vv < 0 || vv >= nv_) continue;
+            const std::size_t c = std::size_t(layer) * nuv_ + rank_[uu * nv_ + vv];
+            if (cell_start_[c] < cell_start_[c + 1]) cells.push_back(static_cast<std::uint32_t>(c));
           }
-        std::sort(cand.begin(), cand.end());
+        }
+      std::sort(cells.begin(), cells.end());
+      for (std::uint32_t i = s0; i < s1; ++i) {
         const Vec3 xi = P.pos[i];
         const double ri = P.radius[i];
-        for (std::uint32_t j : cand) {
-          const double reach = ri + P.radius[j] + skin;
-          if (norm2(P.pos[j] - xi) < reach * reach) out.push_back({i, j});
-        }
+        for (std::uint32_t c : cells)
+          for (std::uint32_t j = std::max(cell_start_[c], i + 1); j < cell_start_[c + 1]; ++j) {
+            const double reach = ri + P.radius[j] + skin;
+            if (norm2(P.pos[j] - xi) < reach * reach) out.push_back({i, j});
+          }
       }
     }
   }
@@ -399,7 +401,7 @@ class NeighborList {
   std::vector<std::uint32_t> cell_key_, order_, cell_start_, fill_, rank_, cell_uv_;
   std::vector<std::vector<Pair>> layer_pairs_;
   std::vector<std::vector<WallCandidate>> layer_walls_;
-  std::vector<std::vector<std::uint32_t>> scratch_;  // per thread: a grain's partner candidates
+  std::vector<std::vector<std::uint32_t>> scratch_;  // per thread: the cells around a cell
   double lo_[3] = {0, 0, 0};
   double cutoff_ = 0, width_ = 1, cell_ = 1;
   bool built_ = false;

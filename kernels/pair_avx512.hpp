@@ -90,19 +90,94 @@ HF_TARGET_AVX512 HF_INLINE void store_springs(Vec3* z, __m512d x, __m512d y, __m
   _mm512_storeu_pd(b + 16,
                    _mm512_permutex2var_pd(t2, _mm512_setr_epi64(0, 13, 2, 3, 14, 5, 6, 15), w));
 }
-HF_TARGET_AVX512 HF_INLINE __m512d add(__m512d a, __m512d b) {
-  return _mm512_add_pd(a, b);
+// G groups of 8 lanes processed together: every operation is applied to all groups in turn,
+// so the long dependency chains of the law (two square roots and a division deep) of
+// independent groups overlap in the out-of-order window.
+template <int G>
+struct Vd {
+  __m512d v[G];
+};
+template <int G>
+struct Mk {
+  __mmask8 m[G];
+};
+#define HF_AVX512_MAP2(NAME, INTRIN)                                      \
+  template <int G>                                                        \
+  HF_TARGET_AVX512 HF_INLINE Vd<G> NAME(const Vd<G>& a, const Vd<G>& b) { \
+    Vd<G> r;                                                              \
+    for (int g = 0; g < G; ++g) r.v[g] = INTRIN(a.v[g], b.v[g]);          \
+    return r;                                                             \
+  }
+HF_AVX512_MAP2(add, _mm512_add_pd)
+HF_AVX512_MAP2(sub, _mm512_sub_pd)
+HF_AVX512_MAP2(mul, _mm512_mul_pd)
+HF_AVX512_MAP2(div, _mm512_div_pd)
+HF_AVX512_MAP2(max, _mm512_max_pd)  // max(f, 0) is (f > 0 ? f : 0): NaN and -0 give +0
+HF_AVX512_MAP2(bxor, _mm512_xor_pd)
+#undef HF_AVX512_MAP2
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> sqrt(const Vd<G>& a) {
+  Vd<G> r;
+  for (int g = 0; g < G; ++g) r.v[g] = _mm512_sqrt_pd(a.v[g]);
+  return r;
 }
-HF_TARGET_AVX512 HF_INLINE __m512d sub(__m512d a, __m512d b) {
-  return _mm512_sub_pd(a, b);
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> set1(double x) {
+  Vd<G> r;
+  for (int g = 0; g < G; ++g) r.v[g] = _mm512_set1_pd(x);
+  return r;
 }
-HF_TARGET_AVX512 HF_INLINE __m512d mul(__m512d a, __m512d b) {
-  return _mm512_mul_pd(a, b);
+template <int kCmp, int G>
+HF_TARGET_AVX512 HF_INLINE Mk<G> cmp(const Vd<G>& a, const Vd<G>& b) {
+  Mk<G> r;
+  for (int g = 0; g < G; ++g) r.m[g] = _mm512_cmp_pd_mask(a.v[g], b.v[g], kCmp);
+  return r;
+}
+// k ? b : a, lane by lane.
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> blend(const Mk<G>& k, const Vd<G>& a, const Vd<G>& b) {
+  Vd<G> r;
+  for (int g = 0; g < G; ++g) r.v[g] = _mm512_mask_blend_pd(k.m[g], a.v[g], b.v[g]);
+  return r;
+}
+// k ? a : 0.
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> maskz(const Mk<G>& k, const Vd<G>& a) {
+  Vd<G> r;
+  for (int g = 0; g < G; ++g) r.v[g] = _mm512_maskz_mov_pd(k.m[g], a.v[g]);
+  return r;
 }
 // a.x*b.x + a.y*b.y + a.z*b.z, summed left to right as dot() does.
-HF_TARGET_AVX512 HF_INLINE __m512d dot3(__m512d ax, __m512d ay, __m512d az, __m512d bx, __m512d by,
-                                        __m512d bz) {
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> dot3(const Vd<G>& ax, const Vd<G>& ay, const Vd<G>& az,
+                                      const Vd<G>& bx, const Vd<G>& by, const Vd<G>& bz) {
   return add(add(mul(ax, bx), mul(ay, by)), mul(az, bz));
+}
+template <int G>
+struct V3G {
+  Vd<G> x, y, z;
+};
+template <bool kSideI, int G>
+HF_TARGET_AVX512 HF_INLINE V3G<G> load(const Vec3* base, const Pair* pp) {
+  V3G<G> r;
+  for (int g = 0; g < G; ++g) {
+    const V3 q = load8<kSideI>(base, pp + 8 * g);
+    r.x.v[g] = q.x;
+    r.y.v[g] = q.y;
+    r.z.v[g] = q.z;
+  }
+  return r;
+}
+template <bool kSideI, int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> load(const double* base, const Pair* pp) {
+  Vd<G> r;
+  for (int g = 0; g < G; ++g) r.v[g] = load8<kSideI>(base, pp + 8 * g);
+  return r;
+}
+
+template <int G>
+HF_TARGET_AVX512 HF_INLINE void store(double* out, const Vd<G>& a) {
+  for (int g = 0; g < G; ++g) _mm512_store_pd(out + 8 * g, a.v[g]);
 }
 
 struct PairConsts {
@@ -110,23 +185,26 @@ struct PairConsts {
   double back;  // -1 / k_t, as CundallStrack computes it
 };
 
-// One full chunk of 8 pairs starting at p0.
-template <bool kDamped, bool kFriction>
-HF_TARGET_AVX512 HF_INLINE void chunk8(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
-                                       std::uint32_t p0, std::uint32_t split, LowerGrainSums& run) {
-  const __m512d zero = _mm512_setzero_pd();
+// One chunk of 8 G consecutive pairs starting at p0.
+template <bool kDamped, bool kFriction, int G>
+HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
+                                      std::uint32_t p0, std::uint32_t split, LowerGrainSums& run) {
+  constexpr int kN = 8 * G;
+  const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
-  const V3 xa = load8<true>(P.pos.data(), pp), xb = load8<false>(P.pos.data(), pp);
-  const __m512d dxx = sub(xb.x, xa.x), dxy = sub(xb.y, xa.y), dxz = sub(xb.z, xa.z);
-  const __m512d d2 = dot3(dxx, dxy, dxz, dxx, dxy, dxz);
-  const __m512d ri = load8<true>(P.radius.data(), pp), rj = load8<false>(P.radius.data(), pp);
-  const __m512d rsum = add(ri, rj);
+  const V3G<G> xa = load<true, G>(P.pos.data(), pp), xb = load<false, G>(P.pos.data(), pp);
+  const Vd<G> dxx = sub(xb.x, xa.x), dxy = sub(xb.y, xa.y), dxz = sub(xb.z, xa.z);
+  const Vd<G> d2 = dot3(dxx, dxy, dxz, dxx, dxy, dxz);
+  const Vd<G> ri = load<true, G>(P.radius.data(), pp), rj = load<false, G>(P.radius.data(), pp);
+  const Vd<G> rsum = add(ri, rj);
   // In contact unless d2 >= rsum^2 (a NaN counts as in contact, as in pair_one).
-  const __mmask8 on = _mm512_cmp_pd_mask(d2, mul(rsum, rsum), _CMP_NGE_UQ);
+  const Mk<G> on = cmp<_CMP_NGE_UQ>(d2, mul(rsum, rsum));
   std::uint8_t* touching = nl.touching.data() + p0;
   Vec3* zeta = nl.zeta.data() + p0;
-  if (on == 0) {  // all apart: end their histories
-    for (int l = 0; l < kLanes; ++l)
+  int any = 0;
+  for (int g = 0; g < G; ++g) any |= on.m[g];
+  if (any == 0) {  // all apart: end their histories
+    for (int l = 0; l < kN; ++l)
       if (touching[l]) {
         touching[l] = kApart;
         zeta[l] = Vec3{};
@@ -134,107 +212,115 @@ HF_TARGET_AVX512 HF_INLINE void chunk8(ParticleArrays& P, NeighborList& nl, cons
     return;
   }
 
-  const __m512d d = _mm512_sqrt_pd(d2);
-  const __m512d inv = _mm512_div_pd(_mm512_set1_pd(1.0), d);
-  const __m512d nx = mul(inv, dxx), ny = mul(inv, dxy), nz = mul(inv, dxz);
-  const __m512d xi = sub(rsum, d);
-  const __m512d half = _mm512_set1_pd(0.5);
-  const __m512d ai = sub(ri, mul(half, xi)), aj = sub(rj, mul(half, xi));
-  const V3 va = load8<true>(P.vel.data(), pp), vb = load8<false>(P.vel.data(), pp);
-  __m512d vx = sub(vb.x, va.x), vy = sub(vb.y, va.y), vz = sub(vb.z, va.z);
+  const Vd<G> d = sqrt(d2);
+  const Vd<G> inv = div(set1<G>(1.0), d);
+  const Vd<G> nx = mul(inv, dxx), ny = mul(inv, dxy), nz = mul(inv, dxz);
+  const Vd<G> xi = sub(rsum, d);
+  const Vd<G> half = set1<G>(0.5);
+  const Vd<G> ai = sub(ri, mul(half, xi)), aj = sub(rj, mul(half, xi));
+  const V3G<G> va = load<true, G>(P.vel.data(), pp), vb = load<false, G>(P.vel.data(), pp);
+  Vd<G> vx = sub(vb.x, va.x), vy = sub(vb.y, va.y), vz = sub(vb.z, va.z);
   if constexpr (kFriction) {
-    const V3 wa = load8<true>(P.omega.data(), pp), wb = load8<false>(P.omega.data(), pp);
-    const __m512d wx = add(mul(ai, wa.x), mul(aj, wb.x));
-    const __m512d wy = add(mul(ai, wa.y), mul(aj, wb.y));
-    const __m512d wz = add(mul(ai, wa.z), mul(aj, wb.z));
+    const V3G<G> wa = load<true, G>(P.omega.data(), pp), wb = load<false, G>(P.omega.data(), pp);
+    const Vd<G> wx = add(mul(ai, wa.x), mul(aj, wb.x));
+    const Vd<G> wy = add(mul(ai, wa.y), mul(aj, wb.y));
+    const Vd<G> wz = add(mul(ai, wa.z), mul(aj, wb.z));
     vx = sub(vx, sub(mul(wy, nz), mul(wz, ny)));
     vy = sub(vy, sub(mul(wz, nx), mul(wx, nz)));
     vz = sub(vz, sub(mul(wx, ny), mul(wy, nx)));
   }
-  const __m512d vn = dot3(vx, vy, vz, nx, ny, nz);
+  const Vd<G> vn = dot3(vx, vy, vz, nx, ny, nz);
 
   // HertzNormal::force: s = E_eff sqrt(R_eff) sqrt(xi); f = s (xi + A xi_dot); F_n = max(f, 0).
-  const __m512d sr = _mm512_loadu_pd(nl.sqrt_reff.data() + p0);
-  const __m512d s = mul(mul(_mm512_set1_pd(k.E), sr), _mm512_sqrt_pd(xi));
-  const __m512d xi_dot = _mm512_xor_pd(vn, _mm512_set1_pd(-0.0));
-  const __m512d f = kDamped ? mul(s, add(xi, mul(_mm512_set1_pd(k.A), xi_dot))) : mul(s, xi);
-  const __m512d fn = _mm512_max_pd(f, zero);  // (f > 0 ? f : 0), NaN and -0 give +0
+  Vd<G> sr;
+  for (int g = 0; g < G; ++g) sr.v[g] = _mm512_loadu_pd(nl.sqrt_reff.data() + p0 + 8 * g);
+  const Vd<G> s = mul(mul(set1<G>(k.E), sr), sqrt(xi));
+  const Vd<G> xi_dot = bxor(vn, set1<G>(-0.0));
+  const Vd<G> f = kDamped ? mul(s, add(xi, mul(set1<G>(k.A), xi_dot))) : mul(s, xi);
+  const Vd<G> fn = max(f, zero);
 
-  __m512d Fx = mul(fn, nx), Fy = mul(fn, ny), Fz = mul(fn, nz);
-  alignas(64) double tix[kLanes], tiy[kLanes], tiz[kLanes], tjx[kLanes], tjy[kLanes], tjz[kLanes];
+  Vd<G> Fx = mul(fn, nx), Fy = mul(fn, ny), Fz = mul(fn, nz);
+  alignas(64) double tix[kN], tiy[kN], tiz[kN], tjx[kN], tjy[kN], tjz[kN];
   if constexpr (kFriction) {
     // CundallStrack::force.
-    const __m512d vtx = sub(vx, mul(vn, nx)), vty = sub(vy, mul(vn, ny)),
-                  vtz = sub(vz, mul(vn, nz));
-    const V3 z0 = load_springs(zeta);
-    const __m512d old_len2 = dot3(z0.x, z0.y, z0.z, z0.x, z0.y, z0.z);
-    const __m512d dz = dot3(z0.x, z0.y, z0.z, nx, ny, nz);
-    const __m512d tx = sub(z0.x, mul(dz, nx)), ty = sub(z0.y, mul(dz, ny)),
-                  tz = sub(z0.z, mul(dz, nz));
-    const __m512d new_len2 = dot3(tx, ty, tz, tx, ty, tz);
-    const __m512d scale = _mm512_sqrt_pd(_mm512_div_pd(old_len2, new_len2));
-    const __mmask8 turn = _mm512_cmp_pd_mask(old_len2, zero, _CMP_GT_OQ);
-    const __mmask8 keep = _mm512_cmp_pd_mask(new_len2, zero, _CMP_GT_OQ);
-    const __m512d dtv = _mm512_set1_pd(k.dt);
+    const Vd<G> vtx = sub(vx, mul(vn, nx)), vty = sub(vy, mul(vn, ny)), vtz = sub(vz, mul(vn, nz));
+    V3G<G> z0;
+    for (int g = 0; g < G; ++g) {
+      const V3 q = load_springs(zeta + 8 * g);
+      z0.x.v[g] = q.x;
+      z0.y.v[g] = q.y;
+      z0.z.v[g] = q.z;
+    }
+    const Vd<G> old_len2 = dot3(z0.x, z0.y, z0.z, z0.x, z0.y, z0.z);
+    const Vd<G> dz = dot3(z0.x, z0.y, z0.z, nx, ny, nz);
+    const Vd<G> tx = sub(z0.x, mul(dz, nx)), ty = sub(z0.y, mul(dz, ny)),
+                tz = sub(z0.z, mul(dz, nz));
+    const Vd<G> new_len2 = dot3(tx, ty, tz, tx, ty, tz);
+    const Vd<G> scale = sqrt(div(old_len2, new_len2));
+    const Mk<G> turn = cmp<_CMP_GT_OQ>(old_len2, zero), keep = cmp<_CMP_GT_OQ>(new_len2, zero);
+    const Vd<G> dtv = set1<G>(k.dt);
     // turn ? (keep ? scale t : 0) : zeta, then + dt v_t.
-    const __m512d sx = add(
-        _mm512_mask_blend_pd(turn, z0.x, _mm512_maskz_mov_pd(keep, mul(scale, tx))), mul(dtv, vtx));
-    const __m512d sy = add(
-        _mm512_mask_blend_pd(turn, z0.y, _mm512_maskz_mov_pd(keep, mul(scale, ty))), mul(dtv, vty));
-    const __m512d sz = add(
-        _mm512_mask_blend_pd(turn, z0.z, _mm512_maskz_mov_pd(keep, mul(scale, tz))), mul(dtv, vtz));
-    const __m512d nkt = _mm512_set1_pd(-k.kt), gt = _mm512_set1_pd(k.gt);
-    const __m512d f0x = sub(mul(nkt, sx), mul(gt, vtx)), f0y = sub(mul(nkt, sy), mul(gt, vty)),
-                  f0z = sub(mul(nkt, sz), mul(gt, vtz));
-    const __m512d f0_len2 = dot3(f0x, f0y, f0z, f0x, f0y, f0z);
-    const __m128i st8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(touching));
-    const __mmask8 was_sliding =
-        _mm512_cmpeq_epi64_mask(_mm512_cvtepu8_epi64(st8), _mm512_set1_epi64(kSliding));
-    const __m512d mud = _mm512_set1_pd(k.mud);
-    const __m512d limit = mul(_mm512_mask_blend_pd(was_sliding, _mm512_set1_pd(k.mus), mud), fn);
-    const __mmask8 stick = _mm512_cmp_pd_mask(f0_len2, mul(limit, limit), _CMP_LE_OQ);
-    const __m512d c = _mm512_div_pd(mul(mud, fn), _mm512_sqrt_pd(f0_len2));
-    const __m512d gx = mul(c, f0x), gy = mul(c, f0y), gz = mul(c, f0z);
-    const __m512d back = _mm512_set1_pd(k.back);
-    const __m512d ftx = _mm512_mask_blend_pd(stick, gx, f0x);
-    const __m512d fty = _mm512_mask_blend_pd(stick, gy, f0y);
-    const __m512d ftz = _mm512_mask_blend_pd(stick, gz, f0z);
-    const __m512d zx = _mm512_mask_blend_pd(stick, mul(back, add(gx, mul(gt, vtx))), sx);
-    const __m512d zy = _mm512_mask_blend_pd(stick, mul(back, add(gy, mul(gt, vty))), sy);
-    const __m512d zz = _mm512_mask_blend_pd(stick, mul(back, add(gz, mul(gt, vtz))), sz);
+    const Vd<G> sx = add(blend(turn, z0.x, maskz(keep, mul(scale, tx))), mul(dtv, vtx));
+    const Vd<G> sy = add(blend(turn, z0.y, maskz(keep, mul(scale, ty))), mul(dtv, vty));
+    const Vd<G> sz = add(blend(turn, z0.z, maskz(keep, mul(scale, tz))), mul(dtv, vtz));
+    const Vd<G> nkt = set1<G>(-k.kt), gt = set1<G>(k.gt);
+    const Vd<G> f0x = sub(mul(nkt, sx), mul(gt, vtx)), f0y = sub(mul(nkt, sy), mul(gt, vty)),
+                f0z = sub(mul(nkt, sz), mul(gt, vtz));
+    const Vd<G> f0_len2 = dot3(f0x, f0y, f0z, f0x, f0y, f0z);
+    Mk<G> was_sliding;
+    for (int g = 0; g < G; ++g) {
+      const __m128i st8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(touching + 8 * g));
+      was_sliding.m[g] =
+          _mm512_cmpeq_epi64_mask(_mm512_cvtepu8_epi64(st8), _mm512_set1_epi64(kSliding));
+    }
+    const Vd<G> mud = set1<G>(k.mud);
+    const Vd<G> limit = mul(blend(was_sliding, set1<G>(k.mus), mud), fn);
+    const Mk<G> stick = cmp<_CMP_LE_OQ>(f0_len2, mul(limit, limit));
+    const Vd<G> c = div(mul(mud, fn), sqrt(f0_len2));
+    const Vd<G> gx = mul(c, f0x), gy = mul(c, f0y), gz = mul(c, f0z);
+    const Vd<G> back = set1<G>(k.back);
+    const Vd<G> ftx = blend(stick, gx, f0x), fty = blend(stick, gy, f0y),
+                ftz = blend(stick, gz, f0z);
+    const Vd<G> zx = blend(stick, mul(back, add(gx, mul(gt, vtx))), sx);
+    const Vd<G> zy = blend(stick, mul(back, add(gy, mul(gt, vty))), sy);
+    const Vd<G> zz = blend(stick, mul(back, add(gz, mul(gt, vtz))), sz);
     Fx = add(Fx, ftx);
     Fy = add(Fy, fty);
     Fz = add(Fz, ftz);
     // n x F_t, times the lever arms; exactly zero for pairs apart.
-    const __m512d cx = sub(mul(ny, ftz), mul(nz, fty)), cy = sub(mul(nz, ftx), mul(nx, ftz)),
-                  cz = sub(mul(nx, fty), mul(ny, ftx));
-    _mm512_store_pd(tix, _mm512_maskz_mov_pd(on, mul(ai, cx)));
-    _mm512_store_pd(tiy, _mm512_maskz_mov_pd(on, mul(ai, cy)));
-    _mm512_store_pd(tiz, _mm512_maskz_mov_pd(on, mul(ai, cz)));
-    _mm512_store_pd(tjx, _mm512_maskz_mov_pd(on, mul(aj, cx)));
-    _mm512_store_pd(tjy, _mm512_maskz_mov_pd(on, mul(aj, cy)));
-    _mm512_store_pd(tjz, _mm512_maskz_mov_pd(on, mul(aj, cz)));
+    const Vd<G> cx = sub(mul(ny, ftz), mul(nz, fty)), cy = sub(mul(nz, ftx), mul(nx, ftz)),
+                cz = sub(mul(nx, fty), mul(ny, ftx));
+    store(tix, maskz(on, mul(ai, cx)));
+    store(tiy, maskz(on, mul(ai, cy)));
+    store(tiz, maskz(on, mul(ai, cz)));
+    store(tjx, maskz(on, mul(aj, cx)));
+    store(tjy, maskz(on, mul(aj, cy)));
+    store(tjz, maskz(on, mul(aj, cz)));
     // Histories: the new spring and state in contact, none apart.
-    store_springs(zeta, _mm512_maskz_mov_pd(on, zx), _mm512_maskz_mov_pd(on, zy),
-                  _mm512_maskz_mov_pd(on, zz));
-    const __m512i state = _mm512_maskz_mov_epi64(
-        on,
-        _mm512_mask_blend_epi64(stick, _mm512_set1_epi64(kSliding), _mm512_set1_epi64(kSticking)));
-    _mm_storel_epi64(reinterpret_cast<__m128i*>(touching), _mm512_cvtepi64_epi8(state));
+    const Vd<G> ox = maskz(on, zx), oy = maskz(on, zy), oz = maskz(on, zz);
+    for (int g = 0; g < G; ++g) {
+      store_springs(zeta + 8 * g, ox.v[g], oy.v[g], oz.v[g]);
+      const __m512i state = _mm512_maskz_mov_epi64(
+          on.m[g], _mm512_mask_blend_epi64(stick.m[g], _mm512_set1_epi64(kSliding),
+                                           _mm512_set1_epi64(kSticking)));
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(touching + 8 * g), _mm512_cvtepi64_epi8(state));
+    }
   } else {
-    const __m512i state = _mm512_maskz_mov_epi64(on, _mm512_set1_epi64(kSticking));
-    _mm_storel_epi64(reinterpret_cast<__m128i*>(touching), _mm512_cvtepi64_epi8(state));
+    for (int g = 0; g < G; ++g) {
+      const __m512i state = _mm512_maskz_mov_epi64(on.m[g], _mm512_set1_epi64(kSticking));
+      _mm_storel_epi64(reinterpret_cast<__m128i*>(touching + 8 * g), _mm512_cvtepi64_epi8(state));
+    }
   }
-  alignas(64) double fx[kLanes], fy[kLanes], fz[kLanes];
-  _mm512_store_pd(fx, _mm512_maskz_mov_pd(on, Fx));
-  _mm512_store_pd(fy, _mm512_maskz_mov_pd(on, Fy));
-  _mm512_store_pd(fz, _mm512_maskz_mov_pd(on, Fz));
+  alignas(64) double fx[kN], fy[kN], fz[kN];
+  store(fx, maskz(on, Fx));
+  store(fy, maskz(on, Fy));
+  store(fz, maskz(on, Fz));
 
   // The sums in pair order (see pair_chunk): i's in registers over its run, j's in memory.
   Vec3* acc_f = nl.acc.force.data();
   Vec3* acc_t = nl.acc.torque.data();
   const std::size_t n = P.size();
-  for (int l = 0; l < kLanes; ++l) {
+  for (int l = 0; l < kN; ++l) {
     if (pp[l].i != run.i) {
       run.flush(acc_f, acc_t);
       run.i = pp[l].i;
@@ -253,7 +339,7 @@ HF_TARGET_AVX512 HF_INLINE void chunk8(ParticleArrays& P, NeighborList& nl, cons
   }
 }
 
-// Block b: full chunks in vector registers, the remainder pair by pair.
+// Block b: chunks of 16 pairs, then one of 8, in vector registers, the remainder pair by pair.
 template <class Law>
 HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const UniformMaterial& mat,
                                  double dt, int b) {
@@ -265,7 +351,11 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
   LowerGrainSums run;
-  for (; p0 + kLanes <= p1; p0 += kLanes) chunk8<kDamped, kFriction>(P, nl, k, p0, split, run);
+  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, 2>(P, nl, k, p0, split, run);
+  if (p0 + 8 <= p1) {
+    chunk<kDamped, kFriction, 1>(P, nl, k, p0, split, run);
+    p0 += 8;
+  }
   run.flush(nl.acc.force.data(), nl.acc.torque.data());
   for (; p0 < p1; ++p0) pair_one<Law>(P, nl, mat, dt, p0, split);
 }

@@ -33,6 +33,9 @@ int main(int argc, char** argv) {
                   "simulate up to this time (s), overriding the scene's duration")
       ->check(CLI::PositiveNumber);
   run->add_flag("--quiet,-q", ro.quiet, "no progress output");
+  run->add_flag("--profile", ro.profile,
+                "time the step's phases (pairs, walls, integration, rebuild, waiting) per thread; "
+                "printed at the end and kept in summary.json");
 
   std::string export_dir, export_out;
   bool csv = false;

@@ -23,6 +23,7 @@
 #include "hopper_fill.hpp"
 #include "scene.hpp"
 #include "snapshot_io.hpp"
+#include "step_profile.hpp"
 
 namespace hf {
 namespace fs = std::filesystem;
@@ -128,6 +129,7 @@ class Runner {
     }
     if (o_.until > 0) spec_.duration = o_.until;
     if (o_.threads > 0) spec_.threads = o_.threads;
+    e_.profile.on = o_.profile;
     if (spec_.threads > 0) omp_set_num_threads(spec_.threads);
     build_structure(spec_, e_);
     hopper_ = make_hopper_controller(spec_, e_);
@@ -383,6 +385,23 @@ class Runner {
     j["wall_seconds_this_session"] = wall;
     j["wall_seconds_total"] = wall_before_ + wall;
     j["particle_steps_per_second"] = rate;
+    if (e_.profile.on) {
+      const StepProfile& pr = e_.profile.data;
+      nlohmann::json ph;
+      std::ostringstream table;
+      table << "step profile (ms per step, " << pr.steps << " steps):";
+      for (int q = 0; q < StepProfile::kPhases; ++q) {
+        std::vector<double> per_thread;
+        for (const auto& th : pr.threads)
+          per_thread.push_back(pr.steps ? 1e3 * th.seconds[q] / pr.steps : 0.0);
+        ph[StepProfile::kNames[q]] = per_thread;
+        table << "\n  " << std::left << std::setw(10) << StepProfile::kNames[q];
+        for (double v : per_thread) table << ' ' << std::fixed << std::setprecision(4) << v;
+      }
+      j["step_profile"] = {
+          {"unit", "ms per step, per thread"}, {"steps", pr.steps}, {"phases", ph}};
+      say(table.str());
+    }
     j["neighbor_rebuilds"] = e_.neighbors.rebuilds;
     j["stopped_by_clog"] = code == 4;
     if (hopper_) {

@@ -8,12 +8,13 @@
 namespace hf {
 
 struct RunOptions {
-  std::string scene;    // scene file (fresh run)
-  std::string out_dir;  // run directory
-  bool resume = false;  // continue out_dir from its checkpoint
-  int threads = 0;      // 0 = the scene's setting
-  double until = 0;     // s; > 0 overrides the scene's duration (e.g. to extend a resumed run)
-  bool quiet = false;   // no progress output
+  std::string scene;     // scene file (fresh run)
+  std::string out_dir;   // run directory
+  bool resume = false;   // continue out_dir from its checkpoint
+  int threads = 0;       // 0 = the scene's setting
+  double until = 0;      // s; > 0 overrides the scene's duration (e.g. to extend a resumed run)
+  bool quiet = false;    // no progress output
+  bool profile = false;  // time the step's phases per thread (summary.json "step_profile")
 };
 
 // Returns the process exit code: 0 done, 2 bad input, 3 numerical blow-up, 4 clog (stopped),

@@ -478,6 +478,56 @@ Engine hopper_engine(Integrator integ) {
   return e;
 }
 
+// The AVX-512 pair kernel and finish passes against the portable ones (kernels/pair_avx512.hpp,
+// pair_chunked.hpp): same operations in the same order, so the same bits. Run on the hopper
+// packing (cone and plug walls, random motion, several re-sorts) for each contact law the engine
+// instantiates; AVX-512 on 2 threads against portable on 1, so both claims are checked at once.
+void isa_agree(bool friction, bool damping) {
+  if (detect_isa() != Isa::kAvx512) GTEST_SKIP() << "this CPU has no AVX-512";
+  Engine a = hopper_engine(Integrator::kGear), b = hopper_engine(Integrator::kGear);
+  for (Engine* e : {&a, &b}) {
+    e->settings.skin = 0.05 * kR;
+    e->settings.friction = friction;
+    e->settings.normal_damping = damping;
+  }
+  a.settings.isa = Isa::kGeneric;
+  b.settings.isa = Isa::kAvx512;
+  {
+    OmpThreads one(1);
+    a.init();
+    a.run(400);
+  }
+  {
+    OmpThreads two(2);
+    b.init();
+    b.run(400);
+  }
+  std::printf("[ measured ] isa: %zu grains, %zu contacts, %zu wall contacts, %ld rebuilds\n",
+              a.particles.size(), a.neighbors.active_contacts(), a.wall_contacts.active(),
+              a.neighbors.rebuilds);
+  EXPECT_GE(a.neighbors.rebuilds, 3);
+  EXPECT_GT(a.neighbors.active_contacts(), 300u);
+  EXPECT_TRUE(same_bits(a.particles.id, b.particles.id));
+  EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
+  EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
+  EXPECT_TRUE(same_bits(a.particles.acc, b.particles.acc));
+  EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
+  EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
+  EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
+  EXPECT_TRUE(same_bits(a.neighbors.zeta, b.neighbors.zeta));
+  EXPECT_TRUE(same_bits(a.wall_contacts.zeta, b.wall_contacts.zeta));
+}
+
+TEST(EngineIsa, Avx512AgreesWithPortableToTheBitPaperLaw) {
+  isa_agree(true, true);
+}
+TEST(EngineIsa, Avx512AgreesWithPortableToTheBitNoDamping) {
+  isa_agree(true, false);
+}
+TEST(EngineIsa, Avx512AgreesWithPortableToTheBitFrictionless) {
+  isa_agree(false, true);
+}
+
 // max_k |a_k - b_k| / max_k |b_k|, matching by id.
 double rel_dev(const ParticleArrays& A, const std::vector<Vec3>& a, const ParticleArrays& B,
                const std::vector<Vec3>& b) {
