@@ -1,35 +1,37 @@
-// Google Benchmark of the hot loop on the paper's production case: a packed bed of 20000 grains
-// (E = 1e8 Pa per material so E_eff = 5e7 Pa, mu_s 0.8, mu_d 0.6, k_t 100 N/m, gamma_t 0.1 kg/s,
-// A = 0.01 s, density 8000 kg/m^3, R = 5 mm +- 5 %) in a 60-degree cone with D = 8R, the orifice
-// closed by a plane at z_o, gravity 10 m/s^2 down, Gear integrator, dt = 1e-6 s.
+// Google Benchmark of the hot loop on the paper's production case, 20000 grains (E = 1e8 Pa per
+// material so E_eff = 5e7 Pa, mu_s 0.8, mu_d 0.6, k_t 100 N/m, gamma_t 0.1 kg/s, A = 0.01 s,
+// density 8000 kg/m^3, R = 5 mm +- 5 %) in a 60-degree cone with D = 8R, gravity 10 m/s^2 down,
+// Gear integrator, dt = 1e-6 s, in two states:
+//   packed   the bed settled with the orifice closed by a plane at z_o (at rest);
+//   flowing  the same bed 0.1 s after the plug was removed, discharging, with the paper's
+//            reinsertion on top every 0.1 s (HopperController): what users run.
 //
-//   BM_FullStep/T      one Engine::step(): predict, rebuild check (+ rebuild when due), pair
-//                      forces, wall forces, correct. T = OpenMP threads.
-//   BM_PairForces/T    the grain-grain force kernel alone over the current Verlet list (in its
-//                      own parallel region per call, as the step gives it).
-//   BM_WallForces/T    the grain-wall force kernel alone (cone + orifice plug).
-//   BM_NeighborRebuild/T   one full NeighborList::build() (history save, Morton sort, binning,
-//                      pair listing, history restore). The build is serial (the step runs it in
-//                      an omp single), so T does not matter today. In a bed at rest the step
-//                      almost never rebuilds, so the step cost in flow is roughly FullStep +
-//                      Rebuild / (steps between rebuilds).
-// Every benchmark reports particle_steps_per_s (grains processed per second of wall time) so
-// scripts/bench_compare.py can compare them all against bench/baseline.json, which was recorded
-// with
+//   BM_FlowingStep/T   Engine::run(20) on the flowing state: 20 whole steps in one parallel
+//                      region (predict, rebuild when due, pair blocks, walls, correct), as the
+//                      run loop gives them. T = OpenMP threads. perf-ab's default.
+//   BM_FullStep/T      the same on the packed bed.
+//   BM_PairForces/T    the grain-grain pass alone (every pair block with the kernel the step
+//                      uses, AVX-512 where the CPU has it), flowing state.
+//   BM_NeighborRebuild/T   one full NeighborList::build() (history save, sort by layer and
+//                      cell, pair and wall-candidate listing, history restore), flowing state.
+// Every benchmark reports particle_steps_per_s (grain-steps per second of wall time; for the
+// single passes, grains per second) so scripts/perf-ab and bench/baseline.json compare them.
+// Each timed iteration calls hf_bench_inject_delay() first (bench/inject_delay.hpp: nothing in
+// a normal build; a known busy-wait in the deliberately slowed build perf-ab's test uses).
+// The baseline was recorded with
 //   OMP_WAIT_POLICY=passive build/hf_bench --benchmark_min_time=2 --benchmark_repetitions=3
 //     --benchmark_report_aggregates_only=true --benchmark_out=bench/baseline.json
 //     --benchmark_out_format=json       (one command line)
-// on the shared 2-core machine while another job kept one core busy (load average 2.3; see the
-// JSON's context), so the 2-thread figures there are not a scaling measurement. Passive waiting
-// because on a busy machine spinning OpenMP threads made a 2-thread step 10x slower (66 ms
-// against 5 ms).
+// Passive waiting because on a busy machine spinning OpenMP threads made a 2-thread step 10x
+// slower; the JSON's context gives the load average it was recorded at.
 //
-// The packed bed is made once and cached (see settle()): lattice fill (cone_lattice, spacing 3R)
-// + add_hopper_grains, settling under gravity at dt = 1e-5 s with A lowered to 1e-3 s until the
-// kinetic energy is small, then 10 ms at the paper's A and dt. The cache lives next to the
-// executable (build/bench_cache/packed_hopper_20000.h5) unless HF_BENCH_CACHE names another file;
-// delete it to regenerate. The snapshot keeps positions and velocities, not the tangential springs
-// or the Gear derivatives: every benchmark starts from init() on the loaded state.
+// Both states are made once and cached. The packed bed (see settle()): lattice fill (cone_lattice,
+// spacing 3R) + add_hopper_grains, settling under gravity at dt = 1e-5 s with A lowered to
+// 1e-3 s until the kinetic energy is small, then 10 ms at the paper's A and dt; kept as a
+// snapshot at HF_BENCH_CACHE (default build/bench_cache/packed_hopper_20000.h5). The flowing
+// state: the packed bed, plug removed, 0.1 s (1e5 steps) at the paper's dt with reinsertion, kept
+// as a full checkpoint beside it (..._flowing.ckpt.h5, springs and Gear derivatives included),
+// so every benchmark starts from the same flowing state to the bit. Delete them to regenerate.
 #include <benchmark/benchmark.h>
 #include <omp.h>
 #include <signal.h>
@@ -44,13 +46,17 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
 
+#include "checkpoint.hpp"
+#include "config.hpp"
 #include "engine.hpp"
 #include "forces.hpp"
 #include "hopper_fill.hpp"
+#include "scene.hpp"
 #include "snapshot_io.hpp"
 
 namespace {
@@ -67,7 +73,9 @@ constexpr double kVelAmp = 0.05;       // m/s, "small random velocities"
 constexpr std::uint64_t kSeed = 20240601;
 // E_eff, A, k_t, gamma_t, mu_s, mu_d
 constexpr hf::PairParams kPaperMaterial{5e7, 0.01, 100, 0.1, 0.8, 0.6};
-constexpr double kDtPaper = 1e-6;  // s
+constexpr double kDtPaper = 1e-6;        // s
+constexpr long kStepsPerIteration = 20;  // one run() call: a parallel region of 20 steps
+constexpr double kFlowTime = 0.1;        // s of discharge before the flowing state is cached
 
 // The paper's hopper, grains on the lattice, not yet initialised.
 hf::Engine make_filled(double dt) {
@@ -259,72 +267,239 @@ const hf::Engine& packed() {
   return *eng;
 }
 
-void common_counters(benchmark::State& state, const hf::Engine& e) {
-  state.counters["particle_steps_per_s"] = benchmark::Counter(
-      static_cast<double>(e.particles.size()) * static_cast<double>(state.iterations()),
-      benchmark::Counter::kIsRate);
+std::string flowing_cache_path() {
+  std::string p = cache_path();
+  const auto dot = p.rfind(".h5");
+  if (dot != std::string::npos && dot + 3 == p.size()) p.erase(dot);
+  return p + "_flowing.ckpt.h5";
+}
+
+// The hopper procedure of the scene builder for the bench's hopper: opening at the first step,
+// reinsertion every 0.1 s (the paper's), grains more than 2R below the orifice back on top.
+hf::HopperController flowing_controller() {
+  hf::SceneSpec s;
+  s.seed = kSeed;
+  s.engine.dt = kDtPaper;
+  hf::HopperSpec h;
+  h.alpha_deg = kAlpha * 180 / M_PI;
+  h.orifice = kOrifice;
+  h.height = kHeight;
+  h.grains = kGrains;
+  h.radius = kR;
+  h.radius_spread = kSpread;
+  h.lattice_spacing = kSpacing;
+  h.opening_time = 0;
+  h.reinsertion_interval = 0.1;
+  h.clog_time = 1.0;
+  h.stop_on_clog = false;
+  s.hopper = h;
+  return hf::HopperController(s, 0, 1);  // walls: plane 0 the plug, then the cone
+}
+
+void make_flowing_cache(const std::string& path, const hf::Engine& bed) {
+  const auto t0 = std::chrono::steady_clock::now();
+  std::fprintf(stderr, "making the flowing state: %.2f s of discharge (cached afterwards in %s)\n",
+               kFlowTime, path.c_str());
+  hf::Engine e = bed;
+  hf::HopperController hc = flowing_controller();
+  const long end = std::lround(kFlowTime / kDtPaper);
+  hf::HopperController::Event ev;
+  long reinserted = 0;
+  while (e.step_count < end) {
+    const long next = std::min<long>(std::min<long>(end, hc.next_event_step(e.step_count)),
+                                     (e.step_count / 10000 + 1) * 10000);  // a report each 0.01 s
+    e.run(next - e.step_count);
+    if (hc.after_step(e, ev)) reinserted += ev.reinserted;
+    if (e.step_count % 10000 == 0) {
+      e.check_health();
+      double ke = 0;
+      settle_report(e, "discharge", e.time(), t0, &ke);
+    }
+  }
+  e.check_health();
+  std::fprintf(stderr, "flowing state: %zu grains, %ld reinserted, %zu in the hopper\n",
+               e.particles.size(), reinserted, hc.grains_in_hopper(e));
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path());
+  hf::write_checkpoint(path, e, &hc, hf::RunCounters{});
+}
+
+// The flowing hopper (made from the packed bed, once per process).
+const hf::Engine& flowing() {
+  static std::unique_ptr<hf::Engine> eng;
+  if (eng) return *eng;
+  const std::string path = flowing_cache_path();
+  const hf::Engine& bed = packed();
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    if (std::filesystem::exists(path)) {
+      try {
+        hf::Engine e = make_filled(kDtPaper);
+        hf::HopperController hc = flowing_controller();
+        hf::RunCounters c;
+        hf::read_checkpoint(path, e, &hc, c);
+        e.settings.skin = bed.settings.skin;  // the run's scene.toml keeps it; here: the bed's
+        e.resume();
+        eng = std::make_unique<hf::Engine>(std::move(e));
+        return *eng;
+      } catch (const std::exception& err) {
+        std::fprintf(stderr, "flowing-state cache unreadable (%s); regenerating\n", err.what());
+      }
+    }
+    make_flowing_cache(path, bed);
+  }
+  std::fprintf(stderr, "cannot make the flowing-state cache %s\n", path.c_str());
+  std::exit(1);
+}
+
+void common_counters(benchmark::State& state, const hf::Engine& e, long steps_per_iteration) {
+  state.counters["particle_steps_per_s"] =
+      benchmark::Counter(static_cast<double>(e.particles.size()) *
+                             static_cast<double>(state.iterations() * steps_per_iteration),
+                         benchmark::Counter::kIsRate);
   state.counters["grains"] = static_cast<double>(e.particles.size());
   state.counters["pairs"] = static_cast<double>(e.neighbors.pairs.size());
   state.counters["contacts"] = static_cast<double>(e.neighbors.active_contacts());
+  state.counters["wall_contacts"] = static_cast<double>(e.wall_contacts.active());
   state.counters["threads"] = static_cast<double>(state.range(0));
 }
 
-void BM_FullStep(benchmark::State& state) {
+void time_steps(benchmark::State& state, const hf::Engine& start) {
   omp_set_num_threads(static_cast<int>(state.range(0)));
-  hf::Engine e = packed();
+  hf::Engine e = start;
   const long rebuilds0 = e.neighbors.rebuilds;
   for (auto _ : state) {
-    e.step();
+    hf_bench_inject_delay();
+    e.run(kStepsPerIteration);
   }
   benchmark::DoNotOptimize(e.particles.pos.data());
-  common_counters(state, e);
-  state.counters["rebuilds"] = static_cast<double>(e.neighbors.rebuilds - rebuilds0);
+  common_counters(state, e, kStepsPerIteration);
+  state.counters["rebuilds_per_1000_steps"] =
+      1000.0 * static_cast<double>(e.neighbors.rebuilds - rebuilds0) /
+      static_cast<double>(std::max<long>(1, state.iterations() * kStepsPerIteration));
+}
+
+void BM_FlowingStep(benchmark::State& state) {
+  time_steps(state, flowing());
+}
+
+void BM_FullStep(benchmark::State& state) {
+  time_steps(state, packed());
 }
 
 void BM_PairForces(benchmark::State& state) {
   omp_set_num_threads(static_cast<int>(state.range(0)));
-  hf::Engine e = packed();
+  hf::Engine e = flowing();
+  hf::ParticleArrays& P = e.particles;
+  hf::NeighborList& nl = e.neighbors;
+  const hf::UniformMaterial mat{e.params.get(0, 0)};
+  const bool avx512 = e.settings.isa == hf::Isa::kAvx512;
   for (auto _ : state) {
-    // The kernel is orphaned worksharing: it takes the threads of the enclosing region, as in
-    // Engine::step (one parallel region per step).
-#pragma omp parallel
-    hf::compute_pair_forces<hf::PaperLaw>(e.particles, e.neighbors, e.params, kDtPaper);
+    hf_bench_inject_delay();
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int b = 0; b < nl.blocks(); ++b) {
+#if defined(__x86_64__) && defined(__GNUC__)
+      if (avx512) {
+        hf::pair_block_avx512<hf::PaperLaw>(P, nl, mat, kDtPaper, b);
+        continue;
+      }
+#endif
+      hf::pair_block_generic<hf::PaperLaw>(P, nl, mat, kDtPaper, b);
+    }
     benchmark::ClobberMemory();
   }
-  common_counters(state, e);
+  common_counters(state, e, 1);
   state.counters["pairs_per_s"] = benchmark::Counter(
-      static_cast<double>(e.neighbors.pairs.size()) * static_cast<double>(state.iterations()),
+      static_cast<double>(nl.pairs.size()) * static_cast<double>(state.iterations()),
       benchmark::Counter::kIsRate);
-}
-
-void BM_WallForces(benchmark::State& state) {
-  omp_set_num_threads(static_cast<int>(state.range(0)));
-  hf::Engine e = packed();
-  for (auto _ : state) {
-#pragma omp parallel
-    hf::compute_wall_forces<hf::PaperLaw>(e.particles, e.walls, e.wall_contacts, e.params,
-                                          kDtPaper);
-    benchmark::ClobberMemory();
-  }
-  common_counters(state, e);
-  state.counters["wall_contacts"] = static_cast<double>(e.wall_contacts.active());
+  state.SetLabel(avx512 ? "avx512" : "generic");
 }
 
 void BM_NeighborRebuild(benchmark::State& state) {
   omp_set_num_threads(static_cast<int>(state.range(0)));
-  hf::Engine e = packed();
+  hf::Engine e = flowing();
   for (auto _ : state) {
+    hf_bench_inject_delay();
+#pragma omp parallel
     e.neighbors.build(e.particles, e.walls, e.wall_contacts, e.table);
     benchmark::ClobberMemory();
   }
-  common_counters(state, e);
+  common_counters(state, e, 1);
 }
 
+// Scale: a dense bed of N grains of the same material in a taller and wider cone of the same
+// angle and orifice (plug closed), made at once (no settling, so 1e6 grains are affordable): a
+// simple cubic lattice at spacing 1.99 R, so with radii R +- 5 % about 60 % of the lattice
+// neighbours overlap (by < 0.06 R) and the list holds ~3 pairs per grain (the flowing state: 3.9
+// pairs, 2.7 contacts per grain). Timed like BM_FlowingStep, after 40 steps of warm-up.
+// rss_bytes_per_grain: resident memory the bed added to the process, per grain (/proc/self/statm
+// before the fill and after init(); one size per process, as scripts/scale_study.py runs it).
+long resident_bytes() {
+  long pages = 0, rss = 0;
+  if (FILE* f = std::fopen("/proc/self/statm", "r")) {
+    if (std::fscanf(f, "%ld %ld", &pages, &rss) != 2) rss = 0;
+    std::fclose(f);
+  }
+  return rss * sysconf(_SC_PAGESIZE);
+}
+
+struct ScaleBed {
+  hf::Engine e;
+  double bytes_per_grain = 0;
+  double height = 0;  // m
+};
+
+const ScaleBed& scale_bed(std::size_t n) {
+  static std::map<std::size_t, std::unique_ptr<ScaleBed>> beds;
+  auto& slot = beds[n];
+  if (slot) return *slot;
+  const long rss0 = resident_bytes();
+  auto bed = std::make_unique<ScaleBed>();
+  hf::Engine& e = bed->e;
+  e.params = hf::ParamTable(1);
+  e.params.set(0, 0, kPaperMaterial);
+  hf::ConeWall cone;
+  cone.alpha = kAlpha;
+  cone.orifice = kOrifice;
+  const double spacing = 1.99 * kR;
+  std::vector<hf::Vec3> sites;
+  for (double h = 0.1;; h *= 1.15) {
+    cone.height = h;
+    try {
+      sites = hf::cone_lattice(cone, spacing, 0.5 * spacing, n);
+      break;
+    } catch (const hf::GeometryError&) {
+    }
+  }
+  bed->height = cone.height;
+  e.walls.planes.push_back({{0, 0, cone.z_orifice()}, {0, 0, 1}, 0, true});
+  e.walls.cones.push_back(cone);
+  e.settings.dt = kDtPaper;
+  e.settings.gravity = {0, 0, -10};
+  hf::add_hopper_grains(e, sites, kR, kSpread, kDensity, kVelAmp, kSeed, 0);
+  e.init();
+  e.run(40);
+  bed->bytes_per_grain = static_cast<double>(resident_bytes() - rss0) / static_cast<double>(n);
+  slot = std::move(bed);
+  return *slot;
+}
+
+void BM_Scale(benchmark::State& state) {
+  const ScaleBed& bed = scale_bed(static_cast<std::size_t>(state.range(0)));
+  omp_set_num_threads(static_cast<int>(state.range(1)));
+  hf::Engine e = bed.e;
+  for (auto _ : state) {
+    hf_bench_inject_delay();
+    e.run(kStepsPerIteration);
+  }
+  common_counters(state, e, kStepsPerIteration);
+  state.counters["threads"] = static_cast<double>(state.range(1));
+  state.counters["rss_bytes_per_grain"] = bed.bytes_per_grain;
+  state.counters["cone_height_m"] = bed.height;
+}
+
+BENCHMARK(BM_FlowingStep)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_FullStep)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_PairForces)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_WallForces)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_NeighborRebuild)->Arg(1)->Arg(2)->UseRealTime()->Unit(benchmark::kMillisecond);
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -333,9 +508,15 @@ int main(int argc, char** argv) {
     make_cache(cache_path());
     return 0;
   }
+  // The scale study (scripts/scale_study.py) only when asked: its large beds take minutes.
+  if (const char* v = std::getenv("HF_BENCH_SCALE"); v && *v && *v != '0')
+    benchmark::RegisterBenchmark("BM_Scale", BM_Scale)
+        ->ArgsProduct({{2000, 20000, 200000, 1000000}, {1, 2}})
+        ->UseRealTime()
+        ->Unit(benchmark::kMillisecond);
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
-  packed();  // settle or load before any timing, so its cost never leaks into a measurement
+  flowing();  // settle/discharge or load before any timing, so it never leaks into a measurement
   benchmark::RunSpecifiedBenchmarks();
   benchmark::Shutdown();
   return 0;

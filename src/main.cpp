@@ -9,12 +9,16 @@
 #include "run.hpp"
 
 int main(int argc, char** argv) {
-  // OpenMP threads that busy-wait at the step's barriers collapse when another process takes a
-  // core (measured here: a 2-thread step 66 ms instead of 5 ms). libgomp reads the policy when it
-  // loads, so an unset OMP_WAIT_POLICY is set to passive and the program restarts itself once.
-  // OMP_WAIT_POLICY=active gives back the last few percent on a dedicated machine.
-  if (!std::getenv("OMP_WAIT_POLICY")) {
-    ::setenv("OMP_WAIT_POLICY", "passive", 1);
+  // OpenMP threads that busy-wait without bound at the step's barriers collapse when another
+  // process takes a core (measured here: a 2-thread step 66 ms instead of 5 ms), and threads
+  // that sleep at once pay a futex wake-up at every step's barrier. libgomp reads its settings
+  // when it loads, so when neither OMP_WAIT_POLICY nor GOMP_SPINCOUNT is set the program sets a
+  // bounded spin (GOMP_SPINCOUNT=50000, some tens of microseconds, then sleep) and restarts
+  // itself once. Measured on the peer state, 2 threads: 5.3 M particle-steps/s passive, 5.7-7.3 M
+  // with the bounded spin on a quiet machine; with a CPU hog on one core 3.3-3.5 M against
+  // 2.8-3.4 M. OMP_WAIT_POLICY=passive or active overrides it.
+  if (!std::getenv("OMP_WAIT_POLICY") && !std::getenv("GOMP_SPINCOUNT")) {
+    ::setenv("GOMP_SPINCOUNT", "50000", 1);
     ::execv("/proc/self/exe", argv);  // returns only on failure: then go on as we are
   }
   CLI::App app{"hopperflow: DEM of granular discharge through conical hoppers, with analysis"};
