@@ -39,12 +39,11 @@ struct IntegratorArrays {
 };
 
 // out = up + down component by component (Vec3 addition), then both sums cleared.
-HF_INLINE void sum_and_clear(double* out, double* up, double* down, std::size_t m) {
-#pragma omp simd
-  for (std::size_t q = 0; q < m; ++q) {
-    out[q] = up[q] + down[q];
-    up[q] = 0.0;
-    down[q] = 0.0;
+HF_INLINE void sum_and_clear(Vec3* out, Vec3a* up, Vec3a* down, std::size_t count) {
+  for (std::size_t k = 0; k < count; ++k) {
+    out[k] = Vec3{up[k].x + down[k].x, up[k].y + down[k].y, up[k].z + down[k].z};
+    up[k] = Vec3a{};
+    down[k] = Vec3a{};
   }
 }
 
@@ -125,9 +124,11 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
   // (A) forces: each grain's two block sums (cleared for the next step), then the layer's wall
   // contacts in candidate order (grain by grain, wall by wall), then the new accelerations.
   const std::size_t m = 3 * (k1 - k0);
-  sum_and_clear(flat(P.force, k0), flat(nl.acc.force, k0), flat(nl.acc.force, n + k0), m);
+  sum_and_clear(P.force.data() + k0, nl.acc.force.data() + k0, nl.acc.force.data() + n + k0,
+                k1 - k0);
   if constexpr (kRot)
-    sum_and_clear(flat(P.torque, k0), flat(nl.acc.torque, k0), flat(nl.acc.torque, n + k0), m);
+    sum_and_clear(P.torque.data() + k0, nl.acc.torque.data() + k0, nl.acc.torque.data() + n + k0,
+                  k1 - k0);
   profile_mark(prof, StepProfile::kSums, t);
   for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
     wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);

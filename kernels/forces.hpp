@@ -56,8 +56,8 @@ HF_INLINE void pair_one(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
   if constexpr (kFriction) v_rel -= cross(ai * P.omega[i] + aj * P.omega[j], nrm);
   const ContactForce c = contact_force<Law>(mat.pair(P.material[i], P.material[j]), nrm, xi, v_rel,
                                             nl.sqrt_reff[p], dt, nl.zeta[p], nl.touching[p]);
-  Vec3* acc_f = nl.acc.force.data();
-  Vec3* acc_t = nl.acc.torque.data();
+  Vec3a* acc_f = nl.acc.force.data();
+  Vec3a* acc_t = nl.acc.torque.data();
   const std::size_t js = j + (j >= split ? P.size() : 0);
   acc_f[js] += c.force;
   acc_f[i] -= c.force;
@@ -109,11 +109,11 @@ HF_INLINE void grain_force(ParticleArrays& P, NeighborList& nl, const WallSet& w
                            WallContacts& W, const Mat& mat, double dt, std::size_t k,
                            std::size_t& c, std::size_t c_end, Vec3& F, Vec3& T) {
   const std::size_t n = P.size();
-  Vec3* acc_f = nl.acc.force.data();
-  Vec3* acc_t = nl.acc.torque.data();
+  Vec3a* acc_f = nl.acc.force.data();
+  Vec3a* acc_t = nl.acc.torque.data();
   F = acc_f[k] + acc_f[n + k];
   T = acc_t[k] + acc_t[n + k];
-  acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3{};
+  acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3a{};
   for (; c < c_end && W.grain[c] == k; ++c) wall_contact<Law>(P, walls, W, mat, dt, c, F, T);
 }
 
@@ -126,13 +126,13 @@ void compute_pair_forces(ParticleArrays& P, NeighborList& nl, const Mat& mat, do
 #pragma omp for schedule(dynamic, 1)
   for (int b = 0; b < nb; ++b) pair_block<Law>(P, nl, mat, dt, b);
   const std::size_t n = P.size();
-  Vec3* acc_f = nl.acc.force.data();
-  Vec3* acc_t = nl.acc.torque.data();
+  Vec3a* acc_f = nl.acc.force.data();
+  Vec3a* acc_t = nl.acc.torque.data();
 #pragma omp for schedule(static)
   for (std::size_t k = 0; k < n; ++k) {
     P.force[k] = acc_f[k] + acc_f[n + k];
     P.torque[k] = acc_t[k] + acc_t[n + k];
-    acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3{};
+    acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3a{};
   }
 }
 template <class Law>

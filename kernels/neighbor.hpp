@@ -71,10 +71,10 @@ struct WallContacts {
 // from the grain's own layer's block, index n + k the sum from the block below. Zero between
 // steps (whoever reads a sum clears it).
 struct ForceAccumulators {
-  std::vector<Vec3> force, torque;  // 2n each, N and N m
+  std::vector<Vec3a> force, torque;  // 2n each, N and N m (padded: one 256-bit access each)
   void resize(std::size_t n) {
-    force.assign(2 * n, Vec3{});
-    torque.assign(2 * n, Vec3{});
+    force.assign(2 * n, Vec3a{});
+    torque.assign(2 * n, Vec3a{});
   }
 };
 

@@ -180,6 +180,41 @@ HF_TARGET_AVX512 HF_INLINE void store(double* out, const Vd<G>& a) {
   for (int g = 0; g < G; ++g) _mm512_store_pd(out + 8 * g, a.v[g]);
 }
 
+// x, y, z of 8 lanes as 8 rows (x, y, z, 0), one 256-bit register per lane: the inverse of
+// transpose8, for adding a lane's vector into a padded Vec3a sum in one operation.
+HF_TARGET_AVX512 HF_INLINE void rows8(__m512d x, __m512d y, __m512d z, __m256d* r) {
+  const __m512d w = _mm512_setzero_pd();
+  const __m512d t0 = _mm512_unpacklo_pd(x, y), t1 = _mm512_unpackhi_pd(x, y);
+  const __m512d t2 = _mm512_unpacklo_pd(z, w), t3 = _mm512_unpackhi_pd(z, w);
+  const __m512i lo = _mm512_setr_epi64(0, 1, 8, 9, 2, 3, 10, 11);
+  const __m512i hi = _mm512_setr_epi64(4, 5, 12, 13, 6, 7, 14, 15);
+  const __m512d r02 = _mm512_permutex2var_pd(t0, lo, t2), r46 = _mm512_permutex2var_pd(t0, hi, t2);
+  const __m512d r13 = _mm512_permutex2var_pd(t1, lo, t3), r57 = _mm512_permutex2var_pd(t1, hi, t3);
+  r[0] = _mm512_castpd512_pd256(r02);
+  r[1] = _mm512_castpd512_pd256(r13);
+  r[2] = _mm512_extractf64x4_pd(r02, 1);
+  r[3] = _mm512_extractf64x4_pd(r13, 1);
+  r[4] = _mm512_castpd512_pd256(r46);
+  r[5] = _mm512_castpd512_pd256(r57);
+  r[6] = _mm512_extractf64x4_pd(r46, 1);
+  r[7] = _mm512_extractf64x4_pd(r57, 1);
+}
+template <int G>
+HF_TARGET_AVX512 HF_INLINE void rows(const Vd<G>& x, const Vd<G>& y, const Vd<G>& z, __m256d* r) {
+  for (int g = 0; g < G; ++g) rows8(x.v[g], y.v[g], z.v[g], r + 8 * g);
+}
+
+// The running sums of the lower grain i (see LowerGrainSums) as 256-bit registers.
+struct RunSums {
+  std::uint32_t i = ~0u;
+  __m256d f, t;
+};
+HF_TARGET_AVX512 HF_INLINE void flush(RunSums& run, Vec3a* acc_f, Vec3a* acc_t) {
+  if (run.i == ~0u) return;
+  _mm256_store_pd(&acc_f[run.i].x, run.f);
+  _mm256_store_pd(&acc_t[run.i].x, run.t);
+}
+
 struct PairConsts {
   double E, A, kt, gt, mus, mud, dt;
   double back;  // -1 / k_t, as CundallStrack computes it
@@ -188,7 +223,7 @@ struct PairConsts {
 // One chunk of 8 G consecutive pairs starting at p0.
 template <bool kDamped, bool kFriction, int G>
 HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
-                                      std::uint32_t p0, std::uint32_t split, LowerGrainSums& run) {
+                                      std::uint32_t p0, std::uint32_t split, RunSums& run) {
   constexpr int kN = 8 * G;
   const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
@@ -240,7 +275,7 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   const Vd<G> fn = max(f, zero);
 
   Vd<G> Fx = mul(fn, nx), Fy = mul(fn, ny), Fz = mul(fn, nz);
-  alignas(64) double tix[kN], tiy[kN], tiz[kN], tjx[kN], tjy[kN], tjz[kN];
+  __m256d Tir[kN], Tjr[kN];
   if constexpr (kFriction) {
     // CundallStrack::force.
     const Vd<G> vtx = sub(vx, mul(vn, nx)), vty = sub(vy, mul(vn, ny)), vtz = sub(vz, mul(vn, nz));
@@ -290,12 +325,8 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
     // n x F_t, times the lever arms; exactly zero for pairs apart.
     const Vd<G> cx = sub(mul(ny, ftz), mul(nz, fty)), cy = sub(mul(nz, ftx), mul(nx, ftz)),
                 cz = sub(mul(nx, fty), mul(ny, ftx));
-    store(tix, maskz(on, mul(ai, cx)));
-    store(tiy, maskz(on, mul(ai, cy)));
-    store(tiz, maskz(on, mul(ai, cz)));
-    store(tjx, maskz(on, mul(aj, cx)));
-    store(tjy, maskz(on, mul(aj, cy)));
-    store(tjz, maskz(on, mul(aj, cz)));
+    rows(maskz(on, mul(ai, cx)), maskz(on, mul(ai, cy)), maskz(on, mul(ai, cz)), Tir);
+    rows(maskz(on, mul(aj, cx)), maskz(on, mul(aj, cy)), maskz(on, mul(aj, cz)), Tjr);
     // Histories: the new spring and state in contact, none apart.
     const Vd<G> ox = maskz(on, zx), oy = maskz(on, zy), oz = maskz(on, zz);
     for (int g = 0; g < G; ++g) {
@@ -311,30 +342,30 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
       _mm_storel_epi64(reinterpret_cast<__m128i*>(touching + 8 * g), _mm512_cvtepi64_epi8(state));
     }
   }
-  alignas(64) double fx[kN], fy[kN], fz[kN];
-  store(fx, maskz(on, Fx));
-  store(fy, maskz(on, Fy));
-  store(fz, maskz(on, Fz));
+  __m256d Fr[kN];
+  rows(maskz(on, Fx), maskz(on, Fy), maskz(on, Fz), Fr);
 
-  // The sums in pair order (see pair_chunk): i's in registers over its run, j's in memory.
-  Vec3* acc_f = nl.acc.force.data();
-  Vec3* acc_t = nl.acc.torque.data();
+  // The sums in pair order (see pair_chunk): i's in registers over its run, j's in memory, each
+  // a padded Vec3a added as one 256-bit vector (the same three additions).
+  Vec3a* acc_f = nl.acc.force.data();
+  Vec3a* acc_t = nl.acc.torque.data();
   const std::size_t n = P.size();
   for (int l = 0; l < kN; ++l) {
     if (pp[l].i != run.i) {
-      run.flush(acc_f, acc_t);
+      flush(run, acc_f, acc_t);
       run.i = pp[l].i;
-      run.f = acc_f[run.i];
-      run.t = acc_t[run.i];
+      run.f = _mm256_load_pd(&acc_f[run.i].x);
+      run.t = _mm256_load_pd(&acc_t[run.i].x);
     }
     const std::uint32_t j = pp[l].j;
     const std::size_t js = j + (j >= split ? n : 0);
-    const Vec3 F{fx[l], fy[l], fz[l]};
-    acc_f[js] += F;
-    run.f -= F;
+    double* af = &acc_f[js].x;
+    _mm256_store_pd(af, _mm256_add_pd(_mm256_load_pd(af), Fr[l]));
+    run.f = _mm256_sub_pd(run.f, Fr[l]);
     if constexpr (kFriction) {
-      run.t -= Vec3{tix[l], tiy[l], tiz[l]};
-      acc_t[js] -= Vec3{tjx[l], tjy[l], tjz[l]};
+      run.t = _mm256_sub_pd(run.t, Tir[l]);
+      double* at = &acc_t[js].x;
+      _mm256_store_pd(at, _mm256_sub_pd(_mm256_load_pd(at), Tjr[l]));
     }
   }
 }
@@ -350,13 +381,13 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
-  LowerGrainSums run;
+  RunSums run;
   for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, 2>(P, nl, k, p0, split, run);
   if (p0 + 8 <= p1) {
     chunk<kDamped, kFriction, 1>(P, nl, k, p0, split, run);
     p0 += 8;
   }
-  run.flush(nl.acc.force.data(), nl.acc.torque.data());
+  flush(run, nl.acc.force.data(), nl.acc.torque.data());
   for (; p0 < p1; ++p0) pair_one<Law>(P, nl, mat, dt, p0, split);
 }
 

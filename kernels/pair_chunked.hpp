@@ -29,7 +29,7 @@ inline constexpr int kLanes = 8;
 struct LowerGrainSums {
   std::uint32_t i = ~0u;
   Vec3 f, t;
-  HF_INLINE void flush(Vec3* acc_f, Vec3* acc_t) const {
+  HF_INLINE void flush(Vec3a* acc_f, Vec3a* acc_t) const {
     if (i == ~0u) return;
     acc_f[i] = f;
     acc_t[i] = t;
@@ -50,8 +50,8 @@ HF_INLINE void pair_chunk(ParticleArrays& P, NeighborList& nl, const Mat& mat, d
   const double* radius = P.radius.data();
   Vec3* zeta = nl.zeta.data();
   std::uint8_t* touching = nl.touching.data();
-  Vec3* acc_f = nl.acc.force.data();
-  Vec3* acc_t = nl.acc.torque.data();
+  Vec3a* acc_f = nl.acc.force.data();
+  Vec3a* acc_t = nl.acc.torque.data();
   const std::size_t n = P.size();
 
   alignas(64) std::uint32_t I[K], J[K], PI[K];
