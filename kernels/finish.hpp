@@ -38,13 +38,9 @@ struct IntegratorArrays {
   double *x, *v, *a, *b, *s, *w, *al, *aj, *as;
 };
 
-// out = up + down component by component (Vec3 addition), then both sums cleared.
+// out[k] = up[k] + down[k] for count grains, both sums cleared (take_sum, forces.hpp).
 HF_INLINE void sum_and_clear(Vec3* out, Vec3a* up, Vec3a* down, std::size_t count) {
-  for (std::size_t k = 0; k < count; ++k) {
-    out[k] = Vec3{up[k].x + down[k].x, up[k].y + down[k].y, up[k].z + down[k].z};
-    up[k] = Vec3a{};
-    down[k] = Vec3a{};
-  }
+  for (std::size_t k = 0; k < count; ++k) out[k] = take_sum(up[k], down[k]);
 }
 
 // end_step() and, if kNext, begin_step() on every component (integrators.hpp, the same

@@ -4,9 +4,9 @@
 //
 // A pair block adds each contact's force and torque into the two grains' accumulators (see
 // neighbor.hpp: the up-side sum of the grain's own block, the down-side sum of the block below).
-// grain_force() then adds a grain's two sums and its wall contacts. Both are shared by the step
-// and by compute_pair_forces / compute_wall_forces, so every path evaluates the same expressions
-// in the same order.
+// take_sum() then adds a grain's two sums, and wall_contact() its wall contacts. They are shared
+// by the step (finish.hpp) and by compute_pair_forces / compute_wall_forces, so every path
+// evaluates the same expressions in the same order.
 #pragma once
 
 #include <cmath>
@@ -102,19 +102,12 @@ HF_INLINE void wall_contact(const ParticleArrays& P, const WallSet& walls, WallC
   if constexpr (Law::TangentialLaw::kHasFriction) T -= a * cross(g.n, cf.ft);
 }
 
-// Total force and torque on grain k: its two block sums (cleared for the next step) and then its
-// wall contacts, candidates [c, c_end) of the wall list with grain index k; advances c past them.
-template <class Law, class Mat>
-HF_INLINE void grain_force(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
-                           WallContacts& W, const Mat& mat, double dt, std::size_t k,
-                           std::size_t& c, std::size_t c_end, Vec3& F, Vec3& T) {
-  const std::size_t n = P.size();
-  Vec3a* acc_f = nl.acc.force.data();
-  Vec3a* acc_t = nl.acc.torque.data();
-  F = acc_f[k] + acc_f[n + k];
-  T = acc_t[k] + acc_t[n + k];
-  acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3a{};
-  for (; c < c_end && W.grain[c] == k; ++c) wall_contact<Law>(P, walls, W, mat, dt, c, F, T);
+// A grain's total from its two block sums (up + down), both cleared for the next step.
+HF_INLINE Vec3 take_sum(Vec3a& up, Vec3a& down) {
+  const Vec3 total = up + down;
+  up = Vec3a{};
+  down = Vec3a{};
+  return total;
 }
 
 // Every grain-grain contact (all blocks), then each grain's sum into P.force and P.torque
@@ -130,9 +123,8 @@ void compute_pair_forces(ParticleArrays& P, NeighborList& nl, const Mat& mat, do
   Vec3a* acc_t = nl.acc.torque.data();
 #pragma omp for schedule(static)
   for (std::size_t k = 0; k < n; ++k) {
-    P.force[k] = acc_f[k] + acc_f[n + k];
-    P.torque[k] = acc_t[k] + acc_t[n + k];
-    acc_f[k] = acc_f[n + k] = acc_t[k] = acc_t[n + k] = Vec3a{};
+    P.force[k] = take_sum(acc_f[k], acc_f[n + k]);
+    P.torque[k] = take_sum(acc_t[k], acc_t[n + k]);
   }
 }
 template <class Law>

@@ -21,7 +21,6 @@
 #include "contact_law.hpp"
 #include "forces.hpp"
 #include "neighbor.hpp"
-#include "pair_chunked.hpp"
 #include "particles.hpp"
 
 #define HF_TARGET_AVX512 \
@@ -204,7 +203,8 @@ HF_TARGET_AVX512 HF_INLINE void rows(const Vd<G>& x, const Vd<G>& y, const Vd<G>
   for (int g = 0; g < G; ++g) rows8(x.v[g], y.v[g], z.v[g], r + 8 * g);
 }
 
-// The running sums of the lower grain i (see LowerGrainSums) as 256-bit registers.
+// The running sums of the lower grain i (as LowerGrainSums, pair_chunked.hpp) in 256-bit
+// registers.
 struct RunSums {
   std::uint32_t i = ~0u;
   __m256d f, t;

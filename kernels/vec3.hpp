@@ -41,27 +41,15 @@ HF_INLINE Vec3& operator-=(Vec3& a, Vec3 b) {
   a.z -= b.z;
   return a;
 }
-// A 3-vector padded to 32 bytes (w is always 0): one aligned 256-bit load or store moves it, so
-// the SIMD kernels add a pair's force into a grain's sum as one vector (the per-grain force
-// sums of the pair kernel, ForceAccumulators). Its arithmetic is Vec3's, component by component.
-struct alignas(32) Vec3a {
-  double x = 0.0, y = 0.0, z = 0.0, w = 0.0;
+// A Vec3 padded to 32 bytes (w is always 0): one aligned 256-bit load or store moves it, so the
+// SIMD kernels add a pair's force into a grain's sum as one vector (the per-grain force sums of
+// the pair kernel, ForceAccumulators). Its arithmetic is Vec3's.
+struct alignas(32) Vec3a : Vec3 {
+  double w = 0.0;
   Vec3a() = default;
-  HF_INLINE Vec3a(Vec3 v) : x(v.x), y(v.y), z(v.z) {}    // NOLINT: implicit by design
-  HF_INLINE operator Vec3() const { return {x, y, z}; }  // NOLINT
+  HF_INLINE Vec3a(Vec3 v) : Vec3(v) {}  // NOLINT: implicit by design
 };
-HF_INLINE Vec3a& operator+=(Vec3a& a, Vec3 b) {
-  a.x += b.x;
-  a.y += b.y;
-  a.z += b.z;
-  return a;
-}
-HF_INLINE Vec3a& operator-=(Vec3a& a, Vec3 b) {
-  a.x -= b.x;
-  a.y -= b.y;
-  a.z -= b.z;
-  return a;
-}
+static_assert(sizeof(Vec3a) == 32, "x, y, z, w in one 256-bit word");
 
 HF_INLINE bool operator==(Vec3 a, Vec3 b) {
   return a.x == b.x && a.y == b.y && a.z == b.z;

@@ -382,6 +382,19 @@ TEST(EngineIntegratorOrder, VerletIsSecondOrder) {
 // up to 0.6 mm) in a box with room above, full paper law (friction, damping), random velocities
 // and spins. 1000 steps on 1 thread and on 2 threads from the same start must agree to the bit.
 
+// Two engines' grains, springs and wall springs are the same to the bit.
+void expect_same_state(const Engine& a, const Engine& b) {
+  EXPECT_TRUE(same_bits(a.particles.id, b.particles.id));
+  EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
+  EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
+  EXPECT_TRUE(same_bits(a.particles.acc, b.particles.acc));
+  EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
+  EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
+  EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
+  EXPECT_TRUE(same_bits(a.neighbors.zeta, b.neighbors.zeta));
+  EXPECT_TRUE(same_bits(a.wall_contacts.zeta, b.wall_contacts.zeta));
+}
+
 void build_lattice_bed(Engine& e, std::uint64_t seed, double vel_amp, double spin_amp) {
   e.params = paper_table();
   e.settings.dt = kDt;
@@ -425,15 +438,7 @@ TEST(EngineThreads, OneAndTwoThreadsAgreeToTheBit) {
   EXPECT_GE(a.neighbors.rebuilds - rebuilds0, 2) << "the list must be rebuilt (re-sorted)";
   EXPECT_GT(d.contacts, 1000u);
   ASSERT_TRUE(all_finite(a.particles.pos) && all_finite(a.particles.vel));
-  EXPECT_TRUE(same_bits(a.particles.id, b.particles.id));
-  EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
-  EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
-  EXPECT_TRUE(same_bits(a.particles.acc, b.particles.acc));
-  EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
-  EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
-  EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
-  EXPECT_TRUE(same_bits(a.neighbors.zeta, b.neighbors.zeta));
-  EXPECT_TRUE(same_bits(a.wall_contacts.zeta, b.wall_contacts.zeta));
+  expect_same_state(a, b);
   EXPECT_EQ(a.neighbors.rebuilds, b.neighbors.rebuilds);
 }
 
@@ -507,15 +512,7 @@ void isa_agree(bool friction, bool damping) {
               a.neighbors.rebuilds);
   EXPECT_GE(a.neighbors.rebuilds, 3);
   EXPECT_GT(a.neighbors.active_contacts(), 300u);
-  EXPECT_TRUE(same_bits(a.particles.id, b.particles.id));
-  EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
-  EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
-  EXPECT_TRUE(same_bits(a.particles.acc, b.particles.acc));
-  EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
-  EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
-  EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
-  EXPECT_TRUE(same_bits(a.neighbors.zeta, b.neighbors.zeta));
-  EXPECT_TRUE(same_bits(a.wall_contacts.zeta, b.wall_contacts.zeta));
+  expect_same_state(a, b);
 }
 
 TEST(EngineIsa, Avx512AgreesWithPortableToTheBitPaperLaw) {
