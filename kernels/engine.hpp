@@ -324,8 +324,11 @@ class Engine {
         const bool next = s + 1 < nsteps;
         int moved = 0;
         for (int b; (b = e.schedule_.claim(par, tid)) >= 0;) {
+          if constexpr (kInt == Integrator::kImplicitDamping)  // the plain kernel, with blocks
+            pair_block_jacobian<Law>(P, nl, mat, dt, b);
+          else
 #if defined(__x86_64__) && defined(__GNUC__)
-          if (e.settings.isa == Isa::kAvx512)
+              if (e.settings.isa == Isa::kAvx512)
             pair_block_avx512<Law>(P, nl, mat, dt, b);
           else
 #endif
@@ -345,22 +348,32 @@ class Engine {
     e.step_count += nsteps;
   }
 
+  template <class Law, class Mat>
+  static RunFn run_for(Integrator i) {
+    switch (i) {
+      case Integrator::kGear:
+        return &run_impl<Law, Integrator::kGear, Mat>;
+      case Integrator::kVerlet:
+        return &run_impl<Law, Integrator::kVerlet, Mat>;
+      case Integrator::kImplicitDamping:
+        return &run_impl<Law, Integrator::kImplicitDamping, Mat>;
+    }
+    return nullptr;
+  }
+
   template <class Law>
   void select_for_law() {
     if (params.materials() <= 1) {
       eval_forces_ = &eval_forces<Law, UniformMaterial>;
-      run_fn_ = settings.integrator == Integrator::kGear
-                    ? &run_impl<Law, Integrator::kGear, UniformMaterial>
-                    : &run_impl<Law, Integrator::kVerlet, UniformMaterial>;
+      run_fn_ = run_for<Law, UniformMaterial>(settings.integrator);
     } else {
       eval_forces_ = &eval_forces<Law, MaterialTable>;
-      run_fn_ = settings.integrator == Integrator::kGear
-                    ? &run_impl<Law, Integrator::kGear, MaterialTable>
-                    : &run_impl<Law, Integrator::kVerlet, MaterialTable>;
+      run_fn_ = run_for<Law, MaterialTable>(settings.integrator);
     }
   }
 
   void select_step() {
+    neighbors.acc.with_damping = settings.integrator == Integrator::kImplicitDamping;
     if (settings.friction) {
       if (settings.normal_damping)
         select_for_law<ContactLaw<HertzNormal<true>, CundallStrack>>();

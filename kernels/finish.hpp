@@ -126,12 +126,30 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
     sum_and_clear(P.torque.data() + k0, nl.acc.torque.data() + k0, nl.acc.torque.data() + n + k0,
                   k1 - k0);
   profile_mark(prof, StepProfile::kSums, t);
-  for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
-    wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);
-  profile_mark(prof, StepProfile::kWalls, t);
-  for (std::size_t k = k0; k < k1; ++k) {
-    a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
-    if constexpr (kRot) w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+  if constexpr (kInt == Integrator::kImplicitDamping) {
+    // The damping blocks: the two block sums into the up half, then the walls' (integrators.hpp).
+    Sym3* D = nl.acc.damping.data();
+    for (std::size_t k = k0; k < k1; ++k) {
+      D[k] = D[k] + D[n + k];
+      D[n + k] = Sym3{};
+    }
+    for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
+      wall_contact<Law, Mat, true>(P, walls, W, mat, dt, c, P.force[W.grain[c]],
+                                   P.torque[W.grain[c]], &D[W.grain[c]]);
+    profile_mark(prof, StepProfile::kWalls, t);
+    for (std::size_t k = k0; k < k1; ++k) {
+      a_new[k - k0] = solve_shifted(D[k], 0.5 * dt * P.inv_mass[k], P.inv_mass[k] * P.force[k] + g);
+      D[k] = Sym3{};
+      if constexpr (kRot) w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+    }
+  } else {
+    for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
+      wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);
+    profile_mark(prof, StepProfile::kWalls, t);
+    for (std::size_t k = k0; k < k1; ++k) {
+      a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
+      if constexpr (kRot) w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+    }
   }
   // (B) the integrator, component by component (one loop with the next step's start and one
   // without: a loop-invariant branch inside stops the vectoriser).

@@ -31,8 +31,9 @@ struct MaterialTable {
 
 // Grain-grain contact of pair p: the force and torques of the law, added into the two grains'
 // sums (the plain per-pair kernel; the chunked kernels reproduce it to the bit). j at or above
-// `split` lies in the next layer: its sum from this block is its down-side one.
-template <class Law, class Mat>
+// `split` lies in the next layer: its sum from this block is its down-side one. With kJacobian
+// (the implicit-damping integrator) the contact's damping block is added to both grains' too.
+template <class Law, class Mat, bool kJacobian = false>
 HF_INLINE void pair_one(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt,
                         std::uint32_t p, std::uint32_t split) {
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
@@ -66,6 +67,15 @@ HF_INLINE void pair_one(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
     acc_t[i] -= ai * t;
     acc_t[js] -= aj * t;
   }
+  if constexpr (kJacobian && Law::NormalLaw::kHasDamping) {
+    if (c.fn > 0.0) {  // a clamped force does not depend on the velocity
+      const PairParams& pp = mat.pair(P.material[i], P.material[j]);
+      const double cd = pp.A * (pp.E_eff * nl.sqrt_reff[p] * std::sqrt(xi));  // kg/s
+      Sym3* D = nl.acc.damping.data();
+      add_outer(D[i], cd * (1.0 + P.mass[i] * P.inv_mass[j]), nrm);
+      add_outer(D[js], cd * (1.0 + P.mass[j] * P.inv_mass[i]), nrm);
+    }
+  }
 }
 
 // Grain-grain contacts of block b (pairs with the lower grain in layer b), one by one.
@@ -76,11 +86,22 @@ inline void pair_block(ParticleArrays& P, NeighborList& nl, const Mat& mat, doub
     pair_one<Law>(P, nl, mat, dt, p, split);
 }
 
-// Contact of grain k with wall candidate c; subtracts the wall's force and torque on the grain
-// from F and T. R_eff is the grain's radius; the wall is static.
+// The same with each contact's damping block (pair_one's kJacobian).
 template <class Law, class Mat>
+inline void pair_block_jacobian(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt,
+                                int b) {
+  const std::uint32_t split = nl.layer_begin[b + 1];
+  for (std::uint32_t p = nl.block_begin[b]; p < nl.block_begin[b + 1]; ++p)
+    pair_one<Law, Mat, true>(P, nl, mat, dt, p, split);
+}
+
+// Contact of grain k with wall candidate c; subtracts the wall's force and torque on the grain
+// from F and T. R_eff is the grain's radius; the wall is static. With kJacobian the contact's
+// damping block (weight 1: the wall does not move) is added to *D.
+template <class Law, class Mat, bool kJacobian = false>
 HF_INLINE void wall_contact(const ParticleArrays& P, const WallSet& walls, WallContacts& W,
-                            const Mat& mat, double dt, std::size_t c, Vec3& F, Vec3& T) {
+                            const Mat& mat, double dt, std::size_t c, Vec3& F, Vec3& T,
+                            Sym3* D = nullptr) {
   const std::uint32_t k = W.grain[c];
   const int w = W.wall[c];
   const double r = P.radius[k];
@@ -100,6 +121,12 @@ HF_INLINE void wall_contact(const ParticleArrays& P, const WallSet& walls, WallC
                          xi, v_rel, std::sqrt(r), dt, W.zeta[c], W.touching[c]);
   F -= cf.force;
   if constexpr (Law::TangentialLaw::kHasFriction) T -= a * cross(g.n, cf.ft);
+  if constexpr (kJacobian && Law::NormalLaw::kHasDamping) {
+    if (cf.fn > 0.0) {
+      const PairParams& pp = mat.pair(P.material[k], static_cast<std::uint8_t>(walls.material(w)));
+      add_outer(*D, pp.A * (pp.E_eff * std::sqrt(r) * std::sqrt(xi)), g.n);
+    }
+  }
 }
 
 // A grain's total from its two block sums (up + down), both cleared for the next step.

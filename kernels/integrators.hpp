@@ -4,12 +4,34 @@
 // are the same whether the passes are fused or not, and for any thread count.
 #pragma once
 
+#include <string>
+
 #include "particles.hpp"
 #include "vec3.hpp"
 
 namespace hf {
 
-enum class Integrator { kGear, kVerlet };
+enum class Integrator { kGear, kVerlet, kImplicitDamping };
+
+// The scene key's names.
+inline const char* integrator_name(Integrator i) {
+  return i == Integrator::kGear ? "gear" : i == Integrator::kVerlet ? "verlet" : "implicit_damping";
+}
+inline Integrator integrator_from_name(const std::string& s) {
+  return s == "gear"     ? Integrator::kGear
+         : s == "verlet" ? Integrator::kVerlet
+                         : Integrator::kImplicitDamping;
+}
+
+// Implicit damping ("implicit_damping"): velocity Verlet whose acceleration takes the normal
+// dashpots at the end-of-step velocity. With F evaluated at the half-step velocity v_h and
+// v_new = v_h + (dt/2) a, the dashpot force -D (v_new - v_h) linearised about v_h gives
+//   (m I + (dt/2) D) a = F + m g,   D = sum over the grain's contacts of w c n n^T,
+// c = A E_eff sqrt(R_eff xi) the contact's damping coefficient (0 where the force is clamped) and
+// w = m_i (1/m_i + 1/m_j) (1 for a wall), which makes the pair's relative normal motion exactly
+// the trapezoidal (second-order) rule for the dashpot, and bounds the block-diagonal D from
+// above so the dashpot part is stable at any step. The elastic, friction and tangential damping
+// forces stay explicit (their time scales are far longer); rest states (F = 0) are exact.
 
 // 4th-order Gear predictor-corrector (Poeschel & Schwager; Allen & Tildesley), five values per
 // second-order equation: x, x', x'', x''', x''''. Predictor: Taylor series. Corrector with the
@@ -75,6 +97,7 @@ HF_INLINE void begin_step(ParticleArrays& P, std::size_t k, double dt) {
 // Gear correction, or Verlet's second kick.
 template <Integrator kInt, bool kRotation>
 HF_INLINE void end_step(ParticleArrays& P, std::size_t k, double dt, Vec3 gravity) {
+  static_assert(kInt != Integrator::kImplicitDamping, "needs the damping blocks: finish.hpp");
   if constexpr (kInt == Integrator::kGear) {
     gear::correct_one(P.pos[k], P.vel[k], P.acc[k], P.jerk[k], P.snap[k],
                       P.inv_mass[k] * P.force[k] + gravity, dt);

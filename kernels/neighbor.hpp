@@ -72,9 +72,16 @@ struct WallContacts {
 // steps (whoever reads a sum clears it).
 struct ForceAccumulators {
   std::vector<Vec3a> force, torque;  // 2n each, N and N m (padded: one 256-bit access each)
+  // 2n normal-damping blocks (kg/s), only for the implicit-damping integrator (with_damping).
+  std::vector<Sym3> damping;
+  bool with_damping = false;
   void resize(std::size_t n) {
     force.assign(2 * n, Vec3a{});
     torque.assign(2 * n, Vec3a{});
+    if (with_damping)
+      damping.assign(2 * n, Sym3{});
+    else
+      damping.clear();
   }
 };
 

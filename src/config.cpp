@@ -271,9 +271,8 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     s.engine.dt = r.positive("dt", 1e-6, "s");
     if (s.engine.dt > 1e-3) r.fail("dt", r.get("dt"), "must be <= 1e-3 s for any DEM contact");
     s.duration = r.positive("duration", 1.0, "s of simulated time");
-    s.engine.integrator = r.choice("integrator", "gear", {"gear", "verlet"}) == "gear"
-                              ? Integrator::kGear
-                              : Integrator::kVerlet;
+    s.engine.integrator = integrator_from_name(
+        r.choice("integrator", "gear", {"gear", "verlet", "implicit_damping"}));
     s.engine.gravity = r.vec("gravity", {0, 0, -10});
     s.engine.skin = r.non_negative("skin", 0, "m; 0 = 0.2 mean radii");
     const std::int64_t th = r.integer("threads", 0);
@@ -483,10 +482,9 @@ std::string scene_to_toml(const SceneSpec& s) {
   o << "# The scene as run by hopperflow, every default filled in (SI units).\n";
   o << "[scene]\nname = \"" << s.name << "\"\nseed = " << s.seed << "\ndt = " << fmt(s.engine.dt)
     << "\nduration = " << fmt(s.duration) << "\nintegrator = \""
-    << (s.engine.integrator == Integrator::kGear ? "gear" : "verlet")
-    << "\"\ngravity = " << fmt(s.engine.gravity) << "\nskin = " << fmt(s.engine.skin)
-    << "\nthreads = " << s.threads << "\nmax_initial_overlap = " << fmt(s.max_initial_overlap)
-    << "\n\n";
+    << integrator_name(s.engine.integrator) << "\"\ngravity = " << fmt(s.engine.gravity)
+    << "\nskin = " << fmt(s.engine.skin) << "\nthreads = " << s.threads
+    << "\nmax_initial_overlap = " << fmt(s.max_initial_overlap) << "\n\n";
   o << "[physics]\nnormal_damping = " << (s.engine.normal_damping ? "true" : "false")
     << "\nfriction = " << (s.engine.friction ? "true" : "false") << "\n\n";
   const OutputSpec& out = s.output;

@@ -85,7 +85,7 @@ nlohmann::json run_json(const SceneSpec& s) {
   j["dt"] = s.engine.dt;
   j["gravity"] = {s.engine.gravity.x, s.engine.gravity.y, s.engine.gravity.z};
   j["snapshot_interval_s"] = s.output.snapshot_interval;
-  j["integrator"] = s.engine.integrator == Integrator::kGear ? "gear" : "verlet";
+  j["integrator"] = integrator_name(s.engine.integrator);
   if (s.hopper) {
     const HopperSpec& h = *s.hopper;
     const double z_o = 0.5 * h.orifice * std::tan(h.alpha_deg * M_PI / 180);

@@ -18,6 +18,7 @@
 #include <boost/numeric/odeint.hpp>
 #include <cmath>
 #include <cstdio>
+#include <initializer_list>
 #include <utility>
 #include <vector>
 
@@ -350,6 +351,48 @@ TEST(ContactPhysicsRestitution, GearPaperDamping) {
   // (measured < 7e-6).
   for (double v : {0.01, 0.03, 0.1, 0.3, 1.0, 3.0})
     check_restitution({kA, v, 5e-6, 2e-5}, hf::Integrator::kGear, "Gear");
+}
+
+namespace {
+// e / e_ref of the implicit-damping integrator, grain-grain and grain-plane, at step dt.
+void check_implicit_restitution(double A, double dt, std::initializer_list<double> speeds,
+                                double tol_rel_slow, double tol_rel_fast) {
+  for (Target tgt : {Target::kGrain, Target::kPlane})
+    for (double v : speeds) {
+      const double m_eff = (tgt == Target::kGrain ? 0.5 : 1.0) * grain_mass();
+      const double r_eff = (tgt == Target::kGrain ? 0.5 : 1.0) * kR;
+      const double xi_max = hertz_xi_max(m_eff, r_eff, v);
+      const ReferenceImpact ref = reference_impact(A * v / xi_max);
+      const EngineImpact r = engine_impact(tgt, v, paper_pair(A), hf::Integrator::kImplicitDamping,
+                                           dt, /*damping=*/true, /*friction=*/true);
+      const double tol = v <= 0.1 ? tol_rel_slow : tol_rel_fast;
+      std::printf("implicit_damping %s A = %g dt = %g v = %4.2f: e / e_ref %.5f (tol %.3f)\n",
+                  tgt == Target::kGrain ? "grain-grain" : "grain-plane", A, dt, v, r.e / ref.e,
+                  tol);
+      ASSERT_TRUE(r.separated);
+      EXPECT_NEAR(r.e / ref.e, 1.0, tol) << "A = " << A << " dt = " << dt << " v = " << v;
+    }
+}
+}  // namespace
+
+TEST(ContactPhysicsRestitution, ImplicitDampingPaperDamping) {
+  // The paper's A = 0.01 s (c dt / m_eff up to 0.9 at dt = 1e-5 s, where explicit schemes are
+  // near their limit). Measured e / e_ref: at dt = 1e-6 s 0.9989-1.0000 (it converges to the
+  // reference); at 5e-6 s 0.985-0.9995; at 1e-5 s 0.998 and 0.993 at 0.01 and 0.1 m/s, 0.974
+  // and 0.952 at 1 and 3 m/s grain-grain (0.982, 0.967 grain-plane). The error is the onset:
+  // at 3 m/s the dashpot stops the grains within about one step of 1e-5 s. Velocity Verlet at
+  // 1e-5 s is 3-26 % low. Tolerances: 2e-3 at 1e-6 s, 2 % at 5e-6 s, at 1e-5 s 1 % up to
+  // 0.1 m/s and 6 % above.
+  check_implicit_restitution(kA, 1e-6, {0.01, 0.1, 1.0, 3.0}, 2e-3, 2e-3);
+  check_implicit_restitution(kA, 5e-6, {0.01, 0.1, 1.0, 3.0}, 0.02, 0.02);
+  check_implicit_restitution(kA, 1e-5, {0.01, 0.1, 1.0, 3.0}, 0.01, 0.06);
+}
+
+TEST(ContactPhysicsRestitution, ImplicitDampingWeakDampingAtLargeSteps) {
+  // A = 1e-5 s, nearly elastic (e 0.94-0.98): the step is set by the Hertz collision time
+  // alone; at 5e-5 s (9-29 steps per collision) e is within 2e-3 of the reference (measured
+  // <= 9e-4).
+  check_implicit_restitution(1e-5, 5e-5, {0.01, 0.1, 1.0, 3.0}, 2e-3, 2e-3);
 }
 
 TEST(ContactPhysicsRestitution, VerletOnce) {
@@ -726,78 +769,95 @@ struct RestResult {
 };
 
 // One grain, one cone wall, gravity g_vec; settles for t_settle with the paper's law.
-RestResult settle_on_cone(const hf::ConeWall& cone, Vec3 x0, Vec3 g_vec, double t_settle) {
+RestResult settle_on_cone(const hf::ConeWall& cone, Vec3 x0, Vec3 g_vec, double t_settle,
+                          hf::Integrator integ, double dt) {
   hf::Engine e = make_engine(paper_pair());
   e.settings.gravity = g_vec;
+  e.settings.integrator = integ;
+  e.settings.dt = dt;
   e.walls.cones.push_back(cone);
   e.particles.add(0, x0, {}, {}, kR, kRho, 0);
   e.init();
-  e.run(std::lround(t_settle / kDt));
+  e.run(std::lround(t_settle / dt));
   return {e.particles.force[0], e.particles.pos[0], e.particles.vel[0], e.particles.pos[0] - x0};
 }
+// The rest state is the integrator's fixed point: Gear at the paper's step, and the implicit
+// damping at ten times it (its rest state is exact, F = 0, whatever the step).
+struct RestCase {
+  hf::Integrator integ;
+  double dt;
+};
+constexpr RestCase kRestCases[] = {{hf::Integrator::kGear, kDt},
+                                   {hf::Integrator::kImplicitDamping, 1e-5}};
 }  // namespace
 
 TEST(ContactPhysicsCone, GrainRestsOnConeFace) {
-  // A sphere cannot rest on an inclined face under vertical gravity: with no rolling
-  // resistance in the model it rolls (tan(alpha) < mu_s only stops a sliding block). So gravity
-  // is set along the face's contact normal, here for the paper's alpha = 60 deg, D = 12 R, at
-  // azimuth 0: n = (sin(alpha), 0, -cos(alpha)) from the grain (inside the hopper) to the face.
-  // The grain starts 10 um off the face at rest, falls and settles; the paper's damping
-  // (A = 0.01 s) makes the normal motion overdamped, slowest mode ~6 ms, so 0.1 s is > 15
-  // decay times. The overlap is measured from the geometry directly (signed distance of the
-  // centre from the face line in its meridian plane), not through cone_gap.
-  const double alpha = 60 * M_PI / 180;
-  const hf::ConeWall cone{alpha, 12 * kR, 0.2, 0, true};
-  const double r0 = 0.5 * cone.orifice, z0 = r0 * std::tan(alpha);
-  const Vec3 face{r0 + 0.05 * std::cos(alpha), 0, z0 + 0.05 * std::sin(alpha)};  // 5 cm up
-  const Vec3 n{std::sin(alpha), 0, -std::cos(alpha)};
-  const RestResult r = settle_on_cone(cone, face - (kR + 1e-5) * n, kG * n, 0.1);
-  const double m = grain_mass();
-  const double rr = std::hypot(r.pos.x, r.pos.y);
-  const double gap = r.pos.z * std::cos(alpha) - rr * std::sin(alpha);  // centre to face line
-  const double xi = kR - gap;
-  const double xi_static = std::pow(m * kG / (kEeff * std::sqrt(kR)), 2.0 / 3.0);
-  const Vec3 residual = r.wall_force + m * kG * n;
-  std::printf(
-      "cone face: |F_wall + m g| / (m g) %.1e, overlap %.6e (static Hertz %.6e, rel "
-      "%+.1e), drift %.1e m, |v| %.1e m/s\n",
-      hf::norm(residual) / (m * kG), xi, xi_static, xi / xi_static - 1, hf::norm(r.drift),
-      hf::norm(r.vel));
-  // Tolerances: the overdamped relaxation leaves < 1e-6 of the initial offset after 0.1 s
-  // (measured: force balance 2e-9, overlap 2e-7 low, the grain still creeping at 1e-10 m/s, so
-  // A xi' carries part of the load); 1e-5 relative on both covers that with margin, and a 0.1%
-  // error in E_eff would already move the overlap by 7e-4.
-  EXPECT_LT(hf::norm(residual), 1e-5 * m * kG);
-  EXPECT_NEAR(xi / xi_static - 1, 0, 1e-5);
-  // Gravity is along the normal, so nothing moves the grain along the face.
-  EXPECT_LT(hf::norm(r.drift - hf::dot(r.drift, n) * n), 1e-9);
+  for (const RestCase rc : kRestCases) {
+    SCOPED_TRACE(hf::integrator_name(rc.integ));
+    // A sphere cannot rest on an inclined face under vertical gravity: with no rolling
+    // resistance in the model it rolls (tan(alpha) < mu_s only stops a sliding block). So gravity
+    // is set along the face's contact normal, here for the paper's alpha = 60 deg, D = 12 R, at
+    // azimuth 0: n = (sin(alpha), 0, -cos(alpha)) from the grain (inside the hopper) to the face.
+    // The grain starts 10 um off the face at rest, falls and settles; the paper's damping
+    // (A = 0.01 s) makes the normal motion overdamped, slowest mode ~6 ms, so 0.1 s is > 15
+    // decay times. The overlap is measured from the geometry directly (signed distance of the
+    // centre from the face line in its meridian plane), not through cone_gap.
+    const double alpha = 60 * M_PI / 180;
+    const hf::ConeWall cone{alpha, 12 * kR, 0.2, 0, true};
+    const double r0 = 0.5 * cone.orifice, z0 = r0 * std::tan(alpha);
+    const Vec3 face{r0 + 0.05 * std::cos(alpha), 0, z0 + 0.05 * std::sin(alpha)};  // 5 cm up
+    const Vec3 n{std::sin(alpha), 0, -std::cos(alpha)};
+    const RestResult r = settle_on_cone(cone, face - (kR + 1e-5) * n, kG * n, 0.1, rc.integ, rc.dt);
+    const double m = grain_mass();
+    const double rr = std::hypot(r.pos.x, r.pos.y);
+    const double gap = r.pos.z * std::cos(alpha) - rr * std::sin(alpha);  // centre to face line
+    const double xi = kR - gap;
+    const double xi_static = std::pow(m * kG / (kEeff * std::sqrt(kR)), 2.0 / 3.0);
+    const Vec3 residual = r.wall_force + m * kG * n;
+    std::printf(
+        "cone face: |F_wall + m g| / (m g) %.1e, overlap %.6e (static Hertz %.6e, rel "
+        "%+.1e), drift %.1e m, |v| %.1e m/s\n",
+        hf::norm(residual) / (m * kG), xi, xi_static, xi / xi_static - 1, hf::norm(r.drift),
+        hf::norm(r.vel));
+    // Tolerances: the overdamped relaxation leaves < 1e-6 of the initial offset after 0.1 s
+    // (measured: force balance 2e-9, overlap 2e-7 low, the grain still creeping at 1e-10 m/s, so
+    // A xi' carries part of the load); 1e-5 relative on both covers that with margin, and a 0.1%
+    // error in E_eff would already move the overlap by 7e-4.
+    EXPECT_LT(hf::norm(residual), 1e-5 * m * kG);
+    EXPECT_NEAR(xi / xi_static - 1, 0, 1e-5);
+    // Gravity is along the normal, so nothing moves the grain along the face.
+    EXPECT_LT(hf::norm(r.drift - hf::dot(r.drift, n) * n), 1e-9);
+  }
 }
 
 TEST(ContactPhysicsCone, GrainRestsOnOrificeRimEdge) {
-  // The grain leans on the rim edge (r0, z0) of a cone with alpha = 60 deg, D = 6 R from
-  // inside the orifice: its centre is at rim + (R + gap) u with u = (-cos(beta), 0,
-  // sin(beta)), beta = 15 deg. u . (cos(alpha), sin(alpha)) < 0, so the nearest point of the
-  // wall segment is its lower end, the rim: only the edge touches. Gravity along the rim's
-  // contact normal -u. With R_eff = R for walls, the static overlap is the Hertz
-  // (m g / (E_eff sqrt(R)))^(2/3); the overlap is measured as R - |centre - rim|.
-  const double alpha = 60 * M_PI / 180, beta = 15 * M_PI / 180;
-  const hf::ConeWall cone{alpha, 6 * kR, 0.2, 0, true};
-  const double r0 = 0.5 * cone.orifice, z0 = r0 * std::tan(alpha);
-  const Vec3 rim{r0, 0, z0};
-  const Vec3 u{-std::cos(beta), 0, std::sin(beta)};
-  ASSERT_LT(u.x * std::cos(alpha) + u.z * std::sin(alpha), 0);  // the rim is the nearest point
-  const RestResult r = settle_on_cone(cone, rim + (kR + 1e-5) * u, -kG * u, 0.1);
-  const double m = grain_mass();
-  const double xi = kR - dist(r.pos, rim);
-  const double xi_static = std::pow(m * kG / (kEeff * std::sqrt(kR)), 2.0 / 3.0);
-  const Vec3 residual = r.wall_force - m * kG * u;
-  std::printf(
-      "rim edge: |F_wall + m g| / (m g) %.1e, overlap %.6e (static Hertz %.6e, rel "
-      "%+.1e), drift %.1e m, |v| %.1e m/s\n",
-      hf::norm(residual) / (m * kG), xi, xi_static, xi / xi_static - 1, hf::norm(r.drift),
-      hf::norm(r.vel));
-  // Same tolerances and reasons as on the face.
-  EXPECT_LT(hf::norm(residual), 1e-5 * m * kG);
-  EXPECT_NEAR(xi / xi_static - 1, 0, 1e-5);
-  EXPECT_LT(hf::norm(r.drift - hf::dot(r.drift, u) * u), 1e-9);
+  for (const RestCase rc : kRestCases) {
+    SCOPED_TRACE(hf::integrator_name(rc.integ));
+    // The grain leans on the rim edge (r0, z0) of a cone with alpha = 60 deg, D = 6 R from
+    // inside the orifice: its centre is at rim + (R + gap) u with u = (-cos(beta), 0,
+    // sin(beta)), beta = 15 deg. u . (cos(alpha), sin(alpha)) < 0, so the nearest point of the
+    // wall segment is its lower end, the rim: only the edge touches. Gravity along the rim's
+    // contact normal -u. With R_eff = R for walls, the static overlap is the Hertz
+    // (m g / (E_eff sqrt(R)))^(2/3); the overlap is measured as R - |centre - rim|.
+    const double alpha = 60 * M_PI / 180, beta = 15 * M_PI / 180;
+    const hf::ConeWall cone{alpha, 6 * kR, 0.2, 0, true};
+    const double r0 = 0.5 * cone.orifice, z0 = r0 * std::tan(alpha);
+    const Vec3 rim{r0, 0, z0};
+    const Vec3 u{-std::cos(beta), 0, std::sin(beta)};
+    ASSERT_LT(u.x * std::cos(alpha) + u.z * std::sin(alpha), 0);  // the rim is the nearest point
+    const RestResult r = settle_on_cone(cone, rim + (kR + 1e-5) * u, -kG * u, 0.1, rc.integ, rc.dt);
+    const double m = grain_mass();
+    const double xi = kR - dist(r.pos, rim);
+    const double xi_static = std::pow(m * kG / (kEeff * std::sqrt(kR)), 2.0 / 3.0);
+    const Vec3 residual = r.wall_force - m * kG * u;
+    std::printf(
+        "rim edge: |F_wall + m g| / (m g) %.1e, overlap %.6e (static Hertz %.6e, rel "
+        "%+.1e), drift %.1e m, |v| %.1e m/s\n",
+        hf::norm(residual) / (m * kG), xi, xi_static, xi / xi_static - 1, hf::norm(r.drift),
+        hf::norm(r.vel));
+    // Same tolerances and reasons as on the face.
+    EXPECT_LT(hf::norm(residual), 1e-5 * m * kG);
+    EXPECT_NEAR(xi / xi_static - 1, 0, 1e-5);
+    EXPECT_LT(hf::norm(r.drift - hf::dot(r.drift, u) * u), 1e-9);
+  }
 }

@@ -442,6 +442,32 @@ TEST(EngineThreads, OneAndTwoThreadsAgreeToTheBit) {
   EXPECT_EQ(a.neighbors.rebuilds, b.neighbors.rebuilds);
 }
 
+TEST(EngineThreads, ImplicitDampingOneAndTwoThreadsAgreeToTheBit) {
+  // The implicit-damping step (damping blocks summed per block like the forces, then a 3x3 solve
+  // per grain) at 10x the paper's step on the same moving bed.
+  Engine a, b;
+  for (Engine* e : {&a, &b}) {
+    build_lattice_bed(*e, 778, 1.0, 100.0);
+    e->settings.skin = 0.1 * kR;
+    e->settings.integrator = Integrator::kImplicitDamping;
+    e->settings.dt = 1e-5;
+  }
+  {
+    OmpThreads one(1);
+    a.init();
+    a.run(300);
+  }
+  {
+    OmpThreads two(2);
+    b.init();
+    b.run(300);
+  }
+  EXPECT_GE(a.neighbors.rebuilds, 3) << "the list must be rebuilt (re-sorted)";
+  EXPECT_GT(a.diagnostics().contacts, 1000u);
+  ASSERT_TRUE(all_finite(a.particles.pos) && all_finite(a.particles.vel));
+  expect_same_state(a, b);
+}
+
 // ------------------------------------------------------------------------------------------------
 // 4. The optimised kernels against the plain reference kernel (kernels/reference_forces.hpp).
 //
