@@ -187,6 +187,15 @@ class Engine {
   // The cause-and-remedy sentence of a blow-up message (safe time step included).
   std::string blowup_advice(double vmax) const;
 
+  // Time-step limits (s) of the integrator in use, for the scene's most demanding grain-grain
+  // contact (its smallest grain, each material pair) at impact speed v (m/s): `limit` the
+  // predicted largest stable step, `safe` the step to advise; `cause` says what sets them.
+  struct StepLimits {
+    double limit = 0, safe = 0;
+    std::string cause;
+  };
+  StepLimits step_limits(double v) const;
+
   // Mean grain radius (m) and mass (kg), for the time-scale estimates.
   std::pair<double, double> mean_radius_and_mass() const {
     double r = 0, m = 0;
@@ -470,25 +479,81 @@ inline void Engine::check_health(const Diagnostics& d) const {
   throw NumericalBlowup(m.str() + blowup_advice(vmax));
 }
 
+// The limits come from two time scales of a contact of the smallest grain (mass m, radius r;
+// m_eff = m / 2, R_eff = r / 2), per material pair:
+//  - the dashpot's, q = m_eff / c with c = A E_eff sqrt(R_eff xi) at xi = 1 % of r, the overlaps
+//    of a dense bed. Explicit schemes need dt below a fraction of q: on the flowing paper hopper
+//    (q = 1.2e-5 s) Gear runs at 2e-6 s and blows up at 3e-6 s (limit 0.25 q), velocity Verlet
+//    runs at 1e-5 s and blows up at 2e-5 s (limit 1.5 q). The implicit damping has no such limit.
+//  - the Hertz collision time t_c(v): every integrator must resolve the collision; beyond
+//    t_c / 10 the onset of a contact at speed v is crossed in too few steps (the implicit damping
+//    blows up at 5e-5 s in a head-on paper collision at 1 m/s, t_c = 5.7e-4 s).
+// Safe steps: 0.16 q (Gear), 0.8 q (Verlet), and t_c / 50 (t_c / 25 for the implicit damping,
+// whose restitution is within 2 % of the exact one there).
+inline Engine::StepLimits Engine::step_limits(double v) const {
+  double rmin = 1e300, m = 0;
+  for (std::size_t k = 0; k < particles.size(); ++k)
+    if (particles.radius[k] < rmin) {
+      rmin = particles.radius[k];
+      m = particles.mass[k];
+    }
+  StepLimits out;
+  if (particles.size() == 0 || params.materials() == 0) {
+    out.limit = out.safe = 1e300;
+    out.cause = "no grains";
+    return out;
+  }
+  const double m_eff = 0.5 * m, r_eff = 0.5 * rmin;
+  double q = 1e300, tc = 1e300;
+  for (int a = 0; a < params.materials(); ++a)
+    for (int b = 0; b < params.materials(); ++b) {
+      const PairParams& pp = params.get(a, b);
+      const double c = pp.E_eff * std::sqrt(r_eff * 0.01 * rmin) * pp.A;
+      if (settings.normal_damping && c > 0) q = std::min(q, m_eff / c);
+      if (pp.E_eff > 0)
+        tc = std::min(
+            tc, 3.2181 * std::pow(m_eff * m_eff / (r_eff * pp.E_eff * pp.E_eff * std::max(v, 1e-3)),
+                                  0.2));
+    }
+  double fq_limit = 0, fq_safe = 0, tc_safe = tc / 50;
+  switch (settings.integrator) {
+    case Integrator::kGear:
+      fq_limit = 0.25, fq_safe = 0.16;
+      break;
+    case Integrator::kVerlet:
+      fq_limit = 1.5, fq_safe = 0.8;
+      break;
+    case Integrator::kImplicitDamping:
+      tc_safe = tc / 25;
+      break;
+  }
+  const double q_limit = fq_limit > 0 ? fq_limit * q : 1e300;
+  const double q_safe = fq_safe > 0 ? fq_safe * q : 1e300;
+  out.limit = std::min(q_limit, tc / 10);
+  out.safe = std::min(q_safe, tc_safe);
+  std::ostringstream cause;
+  if (q_limit < tc / 10)
+    cause << "the normal damping (m_eff / c = " << q
+          << " s at 1 % overlap, A = " << params.get(0, 0).A << " s), which the "
+          << integrator_name(settings.integrator) << " integrator treats explicitly";
+  else
+    cause << "the contact stiffness (Hertz collision time " << tc << " s at " << v << " m/s)";
+  out.cause = cause.str();
+  return out;
+}
+
 // Cause and remedy, appended to every blow-up message.
 inline std::string Engine::blowup_advice(double vmax) const {
   const double v = std::min(std::max(vmax, 1.0), 10.0);
-  const double tc = hertz_contact_time(v);
-  // Two limits: resolve a collision (t_c / 50), and keep the explicit step stable against the
-  // normal damping, whose coefficient c = E_eff sqrt(R_eff xi) A grows with the overlap; at the
-  // 1 % overlaps of a dense bed dt < 0.2 m_eff / c (a packed bed of the paper's grains blows up
-  // at 0.45 m_eff / c, i.e. dt = 5e-6 s, and runs at the paper's 1e-6 s).
-  const auto [r, m] = mean_radius_and_mass();
-  const PairParams& pp = params.get(0, 0);
-  const double c = pp.E_eff * std::sqrt(0.5 * r * 0.01 * r) * pp.A;
-  const double damping_dt = c > 0 ? 0.2 * 0.5 * m / c : 1e300;
-  const double safe = std::min(tc / 50.0, damping_dt);
+  const StepLimits L = step_limits(v);
   std::ostringstream out;
-  out << ". Likely cause: the time step dt = " << settings.dt
-      << " s is too large for the contact stiffness (Hertz collision time at " << v << " m/s is "
-      << tc << " s) or for the normal damping (A = " << pp.A << " s, stable below about "
-      << damping_dt << " s), or grains were placed overlapping. A safe time step is about " << safe
-      << " s.";
+  out << ". Likely cause: the time step dt = " << settings.dt << " s is too large for the "
+      << integrator_name(settings.integrator) << " integrator with these contacts (predicted limit "
+      << L.limit << " s, set by " << L.cause
+      << "), or grains were placed overlapping. A safe time step is about " << L.safe << " s"
+      << (settings.integrator == Integrator::kImplicitDamping
+              ? "."
+              : "; the implicit_damping integrator allows larger steps with the paper's damping.");
   return out.str();
 }
 

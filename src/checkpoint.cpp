@@ -104,12 +104,15 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
   });
 }
 
-void read_checkpoint(const std::string& path, Engine& e, HopperController* hopper, RunCounters& c) {
+void read_checkpoint(const std::string& path, Engine& e, HopperController* hopper, RunCounters& c,
+                     double* checkpoint_dt) {
   try {
     h5::Handle f = h5::open_file(path);
     if (h5::read_attr_string(f, "format") != "hopperflow-checkpoint-2")
       throw IoError("not a hopperflow checkpoint");
-    if (h5::read_attr_double(f, "dt") != e.settings.dt)
+    if (checkpoint_dt)
+      *checkpoint_dt = h5::read_attr_double(f, "dt");
+    else if (h5::read_attr_double(f, "dt") != e.settings.dt)
       throw IoError("the scene's dt differs from the checkpoint's");
     e.step_count = h5::read_attr_int(f, "step");
     e.settings.skin = h5::read_attr_double(f, "skin");

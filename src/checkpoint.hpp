@@ -26,6 +26,9 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
 
 // Restores into an engine whose structure (materials, walls, settings) was built from the same
 // scene. Throws IoError.
-void read_checkpoint(const std::string& path, Engine& e, HopperController* hopper, RunCounters& c);
+// The checkpoint's dt must equal e.settings.dt, unless checkpoint_dt is given: then the file's
+// dt is stored there and the caller rescales the step counts (a branch with another step).
+void read_checkpoint(const std::string& path, Engine& e, HopperController* hopper, RunCounters& c,
+                     double* checkpoint_dt = nullptr);
 
 }  // namespace hf

@@ -268,11 +268,15 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     const std::int64_t seed = r.integer("seed", 1);
     if (seed < 0) r.fail("seed", r.get("seed"), "must be >= 0");
     s.seed = static_cast<std::uint64_t>(seed);
-    s.engine.dt = r.positive("dt", 1e-6, "s");
+    s.preset = r.choice("preset", "none", {"none", "paper", "fast"});
+    const bool fast = s.preset == "fast";
+    if (s.preset == "none") s.preset.clear();
+    s.engine.dt = r.positive("dt", fast ? kFastPresetDt : 1e-6, "s");
     if (s.engine.dt > 1e-3) r.fail("dt", r.get("dt"), "must be <= 1e-3 s for any DEM contact");
     s.duration = r.positive("duration", 1.0, "s of simulated time");
-    s.engine.integrator = integrator_from_name(
-        r.choice("integrator", "gear", {"gear", "verlet", "implicit_damping"}));
+    s.engine.integrator = integrator_from_name(r.choice(
+        "integrator", fast ? "implicit_damping" : "gear", {"gear", "verlet", "implicit_damping"}));
+    s.allow_unstable_dt = r.boolean("allow_unstable_dt", false);
     s.engine.gravity = r.vec("gravity", {0, 0, -10});
     s.engine.skin = r.non_negative("skin", 0, "m; 0 = 0.2 mean radii");
     const std::int64_t th = r.integer("threads", 0);
@@ -482,9 +486,12 @@ std::string scene_to_toml(const SceneSpec& s) {
   o << "# The scene as run by hopperflow, every default filled in (SI units).\n";
   o << "[scene]\nname = \"" << s.name << "\"\nseed = " << s.seed << "\ndt = " << fmt(s.engine.dt)
     << "\nduration = " << fmt(s.duration) << "\nintegrator = \""
-    << integrator_name(s.engine.integrator) << "\"\ngravity = " << fmt(s.engine.gravity)
-    << "\nskin = " << fmt(s.engine.skin) << "\nthreads = " << s.threads
-    << "\nmax_initial_overlap = " << fmt(s.max_initial_overlap) << "\n\n";
+    << integrator_name(s.engine.integrator)
+    << "\"\nallow_unstable_dt = " << (s.allow_unstable_dt ? "true" : "false")
+    << (s.preset.empty() ? "" : "\npreset = \"" + s.preset + "\"")
+    << "\ngravity = " << fmt(s.engine.gravity) << "\nskin = " << fmt(s.engine.skin)
+    << "\nthreads = " << s.threads << "\nmax_initial_overlap = " << fmt(s.max_initial_overlap)
+    << "\n\n";
   o << "[physics]\nnormal_damping = " << (s.engine.normal_damping ? "true" : "false")
     << "\nfriction = " << (s.engine.friction ? "true" : "false") << "\n\n";
   const OutputSpec& out = s.output;

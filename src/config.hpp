@@ -100,6 +100,10 @@ struct OutputSpec {
   double progress_interval = 10;          // s wall clock between log lines when not on a terminal
 };
 
+// The "fast" preset's step (s): the largest tested step of implicit_damping whose hopper
+// observables stay within the statistical errors of the "paper" preset (docs/trade.md).
+inline constexpr double kFastPresetDt = 1e-5;
+
 struct SceneSpec {
   std::string source_path;
   std::string name = "scene";
@@ -111,6 +115,11 @@ struct SceneSpec {
   // Explicit grains ([[particle]] tables and the [packing] file) may start overlapping by at most
   // this fraction of the smaller radius of the pair.
   double max_initial_overlap = 0.05;
+  // [scene] preset: "paper" (Gear, 1e-6 s: the reference), "fast" (implicit_damping at
+  // kFastPresetDt), "" none; dt and integrator keys override it.
+  std::string preset;
+  // Run even when dt is beyond the integrator's predicted stability limit (Engine::step_limits).
+  bool allow_unstable_dt = false;
   std::vector<ParticleSpec> particles;
   std::optional<PackingSpec> packing;
   std::optional<LatticeSpec> lattice;

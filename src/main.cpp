@@ -36,6 +36,17 @@ int main(int argc, char** argv) {
   run->add_option("--until", ro.until,
                   "simulate up to this time (s), overriding the scene's duration")
       ->check(CLI::PositiveNumber);
+  run->add_option("--branch", ro.branch_from,
+                  "start a new run (--out) from this run directory's checkpoint, e.g. with "
+                  "another --dt or --integrator, to compare settings from one state")
+      ->check(CLI::ExistingDirectory);
+  run->add_option("--dt", ro.dt, "with --branch: the new time step (s)")
+      ->check(CLI::PositiveNumber);
+  run->add_option("--integrator", ro.integrator, "with --branch: the new integrator")
+      ->check(CLI::IsMember({"gear", "verlet", "implicit_damping"}));
+  run->add_flag("--allow-unstable-dt", ro.allow_unstable_dt,
+                "run even beyond the integrator's predicted time-step limit (as the scene key "
+                "allow_unstable_dt), e.g. to map where it blows up");
   run->add_flag("--quiet,-q", ro.quiet, "no progress output");
   run->add_flag("--profile", ro.profile,
                 "time the step's phases (pairs, walls, integration, rebuild, waiting) per thread; "
@@ -59,6 +70,18 @@ int main(int argc, char** argv) {
   }
 
   if (run->parsed()) {
+    if ((ro.dt > 0 || !ro.integrator.empty()) && ro.branch_from.empty()) {
+      std::cerr << "error: --dt and --integrator go with --branch SRC (a scene sets them itself)\n";
+      return 2;
+    }
+    if (!ro.branch_from.empty()) {
+      if (!ro.scene.empty() || !resume_dir.empty() || ro.out_dir.empty()) {
+        std::cerr << "error: 'hopperflow run --branch SRC --out DIR' takes no scene file and no "
+                     "--resume\n";
+        return 2;
+      }
+      return hf::run_command(ro);
+    }
     if (!resume_dir.empty()) {
       if (!ro.scene.empty() || !ro.out_dir.empty()) {
         std::cerr << "error: --resume DIR takes no scene file and no --out (the run directory "

@@ -119,6 +119,24 @@ class Runner {
         throw ConfigError("--resume " + dir_.string() +
                           ": no checkpoint.h5 there (was the run started with hopperflow run?)");
       spec_ = load_scene((dir_ / "scene.toml").string());
+    } else if (branch()) {
+      const fs::path src(o_.branch_from);
+      if (!fs::exists(src / "checkpoint.h5") || !fs::exists(src / "scene.toml"))
+        throw ConfigError(
+            "--branch " + src.string() +
+            ": no checkpoint.h5 and scene.toml there (was it made by hopperflow run?)");
+      spec_ = load_scene((src / "scene.toml").string());
+      from_integrator_ = spec_.engine.integrator;
+      if (o_.dt > 0) {
+        if (o_.dt > 1e-3)
+          throw ConfigError("--dt " + std::to_string(o_.dt) +
+                            ": must be <= 1e-3 s for any DEM contact");
+        spec_.engine.dt = o_.dt;
+      }
+      if (!o_.integrator.empty()) spec_.engine.integrator = integrator_from_name(o_.integrator);
+      if (dir_holds_run(dir_))
+        throw ConfigError("--out " + dir_.string() +
+                          ": this directory already holds a run; nothing was changed");
     } else {
       spec_ = load_scene(o_.scene);
       if (dir_holds_run(dir_))
@@ -128,6 +146,7 @@ class Runner {
                           dir_.string() + "' or choose another --out");
     }
     if (o_.until > 0) spec_.duration = o_.until;
+    if (o_.allow_unstable_dt) spec_.allow_unstable_dt = true;
     if (o_.threads > 0) spec_.threads = o_.threads;
     e_.profile.on = o_.profile;
     if (spec_.threads > 0) omp_set_num_threads(spec_.threads);
@@ -136,6 +155,8 @@ class Runner {
     if (o_.resume) {
       read_checkpoint((dir_ / "checkpoint.h5").string(), e_, hopper_ ? &*hopper_ : nullptr, c_);
       e_.resume();
+    } else if (branch()) {
+      adopt_branch_checkpoint();
     } else {
       PackingSpec packing;  // the [packing] as read: the run's scene.toml pins the file
       add_scene_grains(spec_, e_, &packing);
@@ -144,6 +165,7 @@ class Runner {
       e_.check_health();  // e.g. grains placed overlapping a wall
       spec_.engine.skin = e_.settings.skin;
     }
+    check_time_step();
     // 2. Now the run directory.
     prepare_dir();
     install_signals();
@@ -154,7 +176,14 @@ class Runner {
   void prepare_dir() {
     fs::create_directories(dir_ / "snapshots");
     if (spec_.output.vtk_interval > 0) fs::create_directories(dir_ / "vtk");
-    if (o_.resume) {
+    if (branch()) {
+      // The source's rows up to its checkpoint, then this run's.
+      write_text_atomically(dir_ / "scene.toml", scene_to_toml(spec_));
+      write_text_atomically(dir_ / "run.json", run_json(spec_).dump(2) + "\n");
+      const fs::path src(o_.branch_from);
+      copy_prefix(src / "diagnostics.csv", dir_ / "diagnostics.csv", c_.diagnostics_bytes);
+      if (hopper_) copy_prefix(src / "discharge.csv", dir_ / "discharge.csv", c_.discharge_bytes);
+    } else if (o_.resume) {
       // Rows written after the checkpoint are replayed identically, so drop them first.
       truncate(dir_ / "diagnostics.csv", c_.diagnostics_bytes);
       if (hopper_) truncate(dir_ / "discharge.csv", c_.discharge_bytes);
@@ -169,6 +198,69 @@ class Runner {
     diag_.open(dir_ / "diagnostics.csv", std::ios::app);
     if (hopper_) discharge_.open(dir_ / "discharge.csv", std::ios::app);
     log_.open(dir_ / "log.txt", std::ios::app);
+  }
+
+  bool branch() const { return !o_.branch_from.empty(); }
+
+  // dt against the integrator's predicted limit for this scene's contacts at 3 m/s (a fast
+  // hopper discharge): beyond it the run is refused (exit 2) unless the scene allows it; above
+  // the safe step, a warning.
+  void check_time_step() {
+    const Engine::StepLimits L = e_.step_limits(3.0);
+    const double dt = e_.settings.dt;
+    const std::string key = branch() ? "--dt" : "[scene] dt";
+    std::ostringstream m;
+    m << key << " = " << dt << " s: ";
+    if (dt > L.limit && !spec_.allow_unstable_dt) {
+      m << "beyond the predicted stability limit " << L.limit << " s of the "
+        << integrator_name(e_.settings.integrator) << " integrator, set by " << L.cause << ". Use "
+        << key << " <= " << L.safe << " s"
+        << (e_.settings.integrator == Integrator::kImplicitDamping
+                ? ""
+                : " or [scene] integrator = \"implicit_damping\"")
+        << ", or set [scene] allow_unstable_dt = true to run anyway";
+      throw ConfigError(m.str());
+    }
+    if (dt > L.safe)
+      std::cerr << "warning: " << m.str() << "above the safe step " << L.safe << " s of the "
+                << integrator_name(e_.settings.integrator) << " integrator (limit " << L.limit
+                << " s, set by " << L.cause << ")\n";
+  }
+
+  // The source run's checkpoint as this run's start: the state, springs and hopper state as
+  // saved, the step counts rescaled to this run's dt (the time must be a whole number of new
+  // steps). From Verlet-type state to Gear the higher derivatives start at zero.
+  void adopt_branch_checkpoint() {
+    const fs::path src(o_.branch_from);
+    double dt_old = 0;
+    read_checkpoint((src / "checkpoint.h5").string(), e_, hopper_ ? &*hopper_ : nullptr, c_,
+                    &dt_old);
+    const double dt = e_.settings.dt, t = static_cast<double>(e_.step_count) * dt_old;
+    const std::int64_t steps = std::llround(t / dt);
+    if (std::fabs(static_cast<double>(steps) * dt - t) > 1e-9 * std::max(t, dt))
+      throw ConfigError("--dt " + std::to_string(dt) + ": the checkpoint's time t = " +
+                        std::to_string(t) + " s is not a whole number of steps of it");
+    e_.step_count = steps;
+    if (hopper_) {
+      HopperController::State st = hopper_->state();
+      st.last_exit_step = std::llround(static_cast<double>(st.last_exit_step) * dt_old / dt);
+      hopper_->restore(st);
+    }
+    ParticleArrays& P = e_.particles;
+    if (spec_.engine.integrator == Integrator::kGear && from_integrator_ != Integrator::kGear)
+      for (auto* v : {&P.jerk, &P.snap, &P.ajerk, &P.asnap})
+        std::fill(v->begin(), v->end(), Vec3{});
+    e_.resume();
+  }
+
+  static void copy_prefix(const fs::path& from, const fs::path& to, std::uintmax_t bytes) {
+    std::ifstream in(from, std::ios::binary);
+    if (!in) throw IoError("cannot read " + from.string());
+    std::string data(bytes, '\0');
+    if (!in.read(data.data(), static_cast<std::streamsize>(bytes)))
+      throw IoError(from.string() + " is shorter than its checkpoint says (" +
+                    std::to_string(bytes) + " bytes)");
+    write_text_atomically(to, data);
   }
 
   static void truncate(const fs::path& p, std::uintmax_t bytes) {
@@ -288,7 +380,9 @@ class Runner {
         std::to_string(e_.particles.size()) + " grains, " + std::to_string(omp_get_max_threads()) +
         " threads) from t = " + std::to_string(e_.time()) + " s to " +
         std::to_string(spec_.duration) + " s in " + dir_.string());
-    if (!o_.resume) {
+    if (branch())
+      checkpoint();  // resumable from its first moment; its outputs continue the source's
+    else if (!o_.resume) {
       write_outputs(true, vtk_every > 0, true);
       checkpoint();
     }
@@ -427,6 +521,7 @@ class Runner {
   std::chrono::steady_clock::time_point start_, last_ckpt_wall_;
   double wall_before_ = 0;
   std::int64_t first_step_ = 0, end_step_ = 0;
+  Integrator from_integrator_ = Integrator::kGear;  // a branch's source integrator
   int clogs_ = 0;
   bool energy_ref_valid_ = false;
   double energy_ref_ = 0, energy_mobile_ref_ = 0, energy_time_ = 0;

@@ -15,6 +15,12 @@ struct RunOptions {
   double until = 0;      // s; > 0 overrides the scene's duration (e.g. to extend a resumed run)
   bool quiet = false;    // no progress output
   bool profile = false;  // time the step's phases per thread (summary.json "step_profile")
+  // A new run in out_dir that continues another run's checkpoint (branch_from: its directory),
+  // optionally with another time step (dt > 0, s) and integrator (a scene name, "" = keep).
+  std::string branch_from;
+  double dt = 0;
+  std::string integrator;
+  bool allow_unstable_dt = false;  // as the scene key: run beyond the predicted dt limit
 };
 
 // Returns the process exit code: 0 done, 2 bad input, 3 numerical blow-up, 4 clog (stopped),

@@ -2,6 +2,8 @@
 // that names the likely cause and a safe time step, instead of writing garbage.
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -71,6 +73,57 @@ TEST(Blowup, HugeTimeStepThrowsWithSafeStep) {
   EXPECT_LT(safe, 2e-4);
 }
 
+// For every integrator: a step far beyond its limit blows up with advice that names the
+// integrator and a safe step; rerun at that step, the same collision is healthy throughout and
+// the grains separate.
+TEST(Blowup, AdviceFollowsTheIntegratorAndItsSafeStepRunsStably) {
+  for (hf::Integrator integ :
+       {hf::Integrator::kGear, hf::Integrator::kVerlet, hf::Integrator::kImplicitDamping}) {
+    SCOPED_TRACE(hf::integrator_name(integ));
+    const auto make = [&](double dt) {
+      hf::Engine e;
+      e.params = hf::ParamTable(1);
+      e.params.set(0, 0, {5e7, 0.01, 100, 0.1, 0.8, 0.6});
+      e.settings.dt = dt;
+      e.settings.integrator = integ;
+      e.settings.gravity = {0, 0, 0};
+      e.particles.add(0, {0, 0, 0}, {1.5, 0, 0}, {}, 0.005, 8000, 0);
+      e.particles.add(1, {0.0102, 0, 0}, {-1.5, 0, 0}, {}, 0.005, 8000, 0);
+      e.init();
+      return e;
+    };
+    hf::Engine e = make(5e-4);
+    std::string msg;
+    for (int k = 0; k < 400 && msg.empty(); ++k) {
+      e.step();
+      try {
+        e.check_health();
+      } catch (const hf::NumericalBlowup& b) {
+        msg = b.what();
+      }
+    }
+    ASSERT_FALSE(msg.empty()) << "no blow-up at 5e-4 s";
+    EXPECT_NE(msg.find(std::string("the ") + hf::integrator_name(integ) + " integrator"),
+              std::string::npos)
+        << msg;
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(msg, m, std::regex("safe time step is about ([0-9.e+-]+) s")))
+        << msg;
+    const double safe = std::stod(m[1]);
+    const double want =
+        e.step_limits(std::min(std::max(e.diagnostics().max_speed, 1.0), 10.0)).safe;
+    EXPECT_NEAR(safe / want, 1.0, 1e-5);  // printed to 6 digits
+    std::printf("%s: advised %.3g s\n", hf::integrator_name(integ), safe);
+    hf::Engine f = make(safe);
+    const long steps = std::lround(0.03 / safe);  // approach, ~10 ms of contact, separation
+    for (long k = 0; k < steps; k += 50) {
+      f.run(50);
+      ASSERT_NO_THROW(f.check_health()) << "at the advised step, t = " << f.time();
+    }
+    EXPECT_LT(f.particles.vel[0].x, 0) << "the grains did not separate";
+  }
+}
+
 // Through the CLI: exit code 3, the message on stderr, no blown-up checkpoint written over the
 // last good one.
 TEST(Blowup, CliStopsWithExitCode3) {
@@ -82,6 +135,7 @@ TEST(Blowup, CliStopsWithExitCode3) {
   std::ofstream(scene) << R"([scene]
 name = "blowup"
 dt = 2e-4
+allow_unstable_dt = true
 duration = 0.5
 gravity = [0, 0, -10]
 [output]

@@ -711,6 +711,103 @@ TEST(RunResume, UntilHalfThenResumeIsBitIdentical) {
   expect_runs_identical(a, b);
 }
 
+// A branch with the same dt and integrator is a resume in another directory: its snapshots,
+// diagnostics and discharge record are those of the straight run. A branch with another dt and
+// integrator starts from the same state with its step counts rescaled, and the source's rows.
+TEST(RunBranch, SameSettingsReproduceTheStraightRunAndOtherSettingsRescale) {
+  const fs::path& a = straight_run();
+  const fs::path b = fresh("branch_src");
+  const Exit h = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q", "--until",
+                      std::to_string(kHopperT / 2)});
+  ASSERT_TRUE(h.exited && h.code == 0) << h;
+  const fs::path c = fresh("branch_same");
+  const Exit x = cli({"run", "--branch", b.string(), "--out", c.string(), "--until",
+                      std::to_string(kHopperT), "-q"});
+  ASSERT_TRUE(x.exited && x.code == 0) << x;
+  const auto snaps = hf::list_snapshots(c.string());
+  ASSERT_GE(snaps.size(), 3u);
+  for (const std::string& s : snaps)
+    expect_same_snapshot((a / "snapshots" / fs::path(s).filename()).string(), s);
+  expect_same_text(a / "diagnostics.csv", c / "diagnostics.csv");
+  expect_same_text(a / "discharge.csv", c / "discharge.csv");
+
+  const fs::path d = fresh("branch_implicit");
+  const Exit y =
+      cli({"run", "--branch", b.string(), "--out", d.string(), "--dt", "1e-6", "--integrator",
+           "implicit_damping", "--until", std::to_string(kHopperT), "-q"});
+  ASSERT_TRUE(y.exited && y.code == 0) << y;
+  EXPECT_EQ(checkpoint_step(d), 2 * kHopperSteps);  // the scene's dt is 2e-6 s
+  const std::string src = slurp(b / "diagnostics.csv"), got = slurp(d / "diagnostics.csv");
+  EXPECT_EQ(got.compare(0, src.size(), src), 0) << "the branch lost the source's rows";
+  EXPECT_GT(got.size(), src.size());
+  EXPECT_NE(slurp(d / "scene.toml").find("integrator = \"implicit_damping\""), std::string::npos);
+
+  // A dt the checkpoint's time is not a whole number of, and options without --branch: exit 2.
+  const fs::path e = fresh("branch_bad_dt");
+  const Exit z = cli({"run", "--branch", b.string(), "--out", e.string(), "--dt", "7e-6", "-q"});
+  EXPECT_TRUE(z.exited && z.code == 2) << z;
+  EXPECT_NE(z.err.find("whole number of steps"), std::string::npos) << z.err;
+  EXPECT_FALSE(fs::exists(e / "checkpoint.h5"));
+  const Exit w = cli({"run", hopper_scene_file().string(), "--out", e.string(), "--dt", "1e-6"});
+  EXPECT_TRUE(w.exited && w.code == 2) << w;
+}
+
+// The time step against the integrator's predicted limit: beyond it the run is refused before
+// anything is written, naming the key, the limit and the way out; allow_unstable_dt runs it;
+// between the safe step and the limit a warning.
+TEST(RunTimeStep, BeyondLimitRefusedUnlessAllowedAndWarnedAboveSafe) {
+  const fs::path beyond =
+      write_file(base_dir() / "dt_beyond.toml", replace(kGoodHopper, "dt = 2e-6", "dt = 5e-6"));
+  const fs::path out = fresh("dt_beyond");
+  const Exit x = cli({"run", beyond.string(), "--out", out.string(), "-q"});
+  EXPECT_TRUE(x.exited && x.code == 2) << x;
+  for (const char* s : {"[scene] dt = 5e-06 s", "stability limit", "gear", "normal damping",
+                        "implicit_damping", "allow_unstable_dt"})
+    EXPECT_NE(x.err.find(s), std::string::npos) << "stderr lacks '" << s << "': " << x.err;
+  EXPECT_FALSE(fs::exists(out));
+
+  const fs::path allowed =
+      write_file(base_dir() / "dt_allowed.toml",
+                 replace(kGoodHopper, "dt = 2e-6", "dt = 5e-6\nallow_unstable_dt = true"));
+  const Exit y = cli({"run", allowed.string(), "--out", fresh("dt_allowed").string(), "-q"});
+  EXPECT_TRUE(y.exited && (y.code == 0 || y.code == 3)) << y;
+  EXPECT_EQ(y.err.find("stability limit"), std::string::npos) << y.err;
+
+  // 2e-6 s with Gear: above its safe step (1.9e-6 s for the paper's grains), below the limit.
+  const fs::path warn = write_file(base_dir() / "dt_warn.toml", kGoodHopper);
+  const Exit z = cli({"run", warn.string(), "--out", fresh("dt_warn").string(), "-q"});
+  EXPECT_TRUE(z.exited && z.code == 0) << z;
+  EXPECT_NE(z.err.find("warning: [scene] dt = 2e-06 s: above the safe step"), std::string::npos)
+      << z.err;
+  // The implicit damping at the same step: no warning.
+  const fs::path quiet =
+      write_file(base_dir() / "dt_implicit.toml",
+                 replace(kGoodHopper, "dt = 2e-6", "dt = 2e-6\nintegrator = \"implicit_damping\""));
+  const Exit q = cli({"run", quiet.string(), "--out", fresh("dt_implicit").string(), "-q"});
+  EXPECT_TRUE(q.exited && q.code == 0) << q;
+  EXPECT_EQ(q.err.find("warning"), std::string::npos) << q.err;
+}
+
+TEST(ConfigParse, PresetsSetIntegratorAndStepAndKeysOverrideThem) {
+  const auto with = [](const std::string& extra) {
+    return hf::parse_scene(replace(kGoodHopper, "dt = 2e-6\n", extra), "preset.toml");
+  };
+  const hf::SceneSpec paper = with("preset = \"paper\"\n");
+  EXPECT_EQ(paper.engine.integrator, hf::Integrator::kGear);
+  EXPECT_EQ(paper.engine.dt, 1e-6);
+  const hf::SceneSpec fast = with("preset = \"fast\"\n");
+  EXPECT_EQ(fast.engine.integrator, hf::Integrator::kImplicitDamping);
+  EXPECT_EQ(fast.engine.dt, hf::kFastPresetDt);
+  const hf::SceneSpec over = with("preset = \"fast\"\ndt = 5e-6\n");
+  EXPECT_EQ(over.engine.integrator, hf::Integrator::kImplicitDamping);
+  EXPECT_EQ(over.engine.dt, 5e-6);
+  // The resolved scene round-trips.
+  const hf::SceneSpec again = hf::parse_scene(hf::scene_to_toml(fast), "again.toml");
+  EXPECT_EQ(again.engine.integrator, fast.engine.integrator);
+  EXPECT_EQ(again.engine.dt, fast.engine.dt);
+  EXPECT_THROW(with("preset = \"fastest\"\n"), hf::ConfigError);
+}
+
 namespace {
 // Interrupts a run with `sig` once it has written a few snapshots, then resumes it.
 void interrupt_and_resume(int sig, const std::string& name) {
