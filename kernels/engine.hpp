@@ -5,6 +5,7 @@
 
 #include <omp.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <limits>
@@ -482,7 +483,7 @@ inline void Engine::check_health(const Diagnostics& d) const {
 // The limits come from two time scales of a contact of the smallest grain (mass m, radius r;
 // m_eff = m / 2, R_eff = r / 2), per material pair:
 //  - the dashpot's, q = m_eff / c with c = A E_eff sqrt(R_eff xi) at xi = 1 % of r, the overlaps
-//    of a dense bed. Explicit schemes need dt below a fraction of q: on the flowing paper hopper
+//    of a dense bed of the paper's grains (scaled as E_eff^(-2/3) for other stiffnesses). Explicit schemes need dt below a fraction of q: on the flowing paper hopper
 //    (q = 1.2e-5 s) Gear runs at 2e-6 s and blows up at 3e-6 s (limit 0.25 q), velocity Verlet
 //    runs at 1e-5 s and blows up at 2e-5 s (limit 1.5 q). The implicit damping has no such limit.
 //  - the Hertz collision time t_c(v): every integrator must resolve the collision; beyond
@@ -508,7 +509,11 @@ inline Engine::StepLimits Engine::step_limits(double v) const {
   for (int a = 0; a < params.materials(); ++a)
     for (int b = 0; b < params.materials(); ++b) {
       const PairParams& pp = params.get(a, b);
-      const double c = pp.E_eff * std::sqrt(r_eff * 0.01 * rmin) * pp.A;
+      // The overlap of a loaded contact: 1 % of r in a bed of the paper's grains (E_eff =
+      // 5e7 Pa), scaling as Hertz's static overlap, E_eff^(-2/3), for other stiffnesses.
+      const double xi_rel =
+          std::clamp(0.01 * std::pow(5e7 / std::max(pp.E_eff, 1.0), 2.0 / 3.0), 1e-4, 0.05);
+      const double c = pp.E_eff * std::sqrt(r_eff * xi_rel * rmin) * pp.A;
       if (settings.normal_damping && c > 0) q = std::min(q, m_eff / c);
       if (pp.E_eff > 0)
         tc = std::min(

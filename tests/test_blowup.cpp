@@ -11,6 +11,7 @@
 #include <string>
 
 #include "engine.hpp"
+#include "impact.hpp"
 
 namespace {
 
@@ -122,6 +123,27 @@ TEST(Blowup, AdviceFollowsTheIntegratorAndItsSafeStepRunsStably) {
     }
     EXPECT_LT(f.particles.vel[0].x, 0) << "the grains did not separate";
   }
+}
+
+// The stability map's small grid (the full map: build/hf_stability_map, docs/trade.md): for
+// each integrator, E and A, the impact at 3 m/s stays physical at the predicted safe step, and at
+// 20 times the predicted limit it blows up (the prediction is not far too loose) with advice
+// whose safe step then runs the impact stably.
+TEST(Stability, SmallGridSafeStepsHoldAndFarBeyondTheLimitBlowsUp) {
+  for (hf::Integrator integ :
+       {hf::Integrator::kGear, hf::Integrator::kVerlet, hf::Integrator::kImplicitDamping})
+    for (double E : {1e8, 1e10})  // softer grains overlap > 0.2 R at 3 m/s: not Hertz
+      for (double A : {0.0, 0.01}) {
+        SCOPED_TRACE(std::string(hf::integrator_name(integ)) + " E = " + std::to_string(E) +
+                     " A = " + std::to_string(A));
+        const double R = 0.005, v = 3.0;
+        const hf::Engine::StepLimits L =
+            hf_impact::stability_engine(integ, E, A, R, v, 1e-6).step_limits(v);
+        EXPECT_TRUE(hf_impact::impact_stays_physical(integ, E, A, R, v, L.safe))
+            << "unstable at the predicted safe step " << L.safe;
+        EXPECT_FALSE(hf_impact::impact_stays_physical(integ, E, A, R, v, 20 * L.limit))
+            << "still stable at 20x the predicted limit " << L.limit;
+      }
 }
 
 // Through the CLI: exit code 3, the message on stderr, no blown-up checkpoint written over the

@@ -1,0 +1,55 @@
+// The stability map of docs/trade.md: for each integrator, the largest stable time step of a
+// head-on impact of two grains (radius R, density 8000 kg/m^3, k_t = 100 N/m, gamma_t = 0.1
+// kg/s, mu = 0.5, no gravity: a closed scene) at speed v, over E and A (and R), measured against
+// the engine's predicted limit (Engine::step_limits). A step counts as stable when the impact
+// runs to separation (or to 3 contact times) with finite state, check_health() passing and the
+// total energy never rising above its start by more than 1e-3 relative. The measured limit is the
+// largest step of a geometric ladder (ratio 1.25, from 1e-8 s) below which every rung is stable.
+// One JSON line per (integrator, E, A, R, v).
+//
+//   build/hf_stability_map [--quick] > docs/stability_map.jsonl
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <vector>
+
+#include "impact.hpp"
+
+using hf_impact::impact_stays_physical;
+using hf_impact::stability_engine;
+
+int main(int argc, char** argv) {
+  const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
+  const std::vector<double> Es =
+      quick ? std::vector<double>{1e8} : std::vector<double>{1e6, 1e7, 1e8, 1e9, 1e10, 1e11};
+  const std::vector<double> As =
+      quick ? std::vector<double>{0.01} : std::vector<double>{0, 1e-5, 1e-3, 0.01, 0.1};
+  struct RV {
+    double R, v;
+  };
+  std::vector<RV> rvs = {{0.005, 3.0}};
+  if (!quick) rvs.insert(rvs.end(), {{1e-4, 3.0}, {0.1, 3.0}, {0.005, 10.0}, {0.005, 0.1}});
+  for (hf::Integrator integ :
+       {hf::Integrator::kGear, hf::Integrator::kVerlet, hf::Integrator::kImplicitDamping})
+    for (const RV rv : rvs)
+      for (double E : Es)
+        for (double A : As) {
+          if ((rv.R != 0.005 || rv.v != 3.0) && !(E == 1e8 && (A == 0.01 || A == 1e-5))) continue;
+          const hf::Engine::StepLimits L =
+              stability_engine(integ, E, A, rv.R, rv.v, 1e-6).step_limits(rv.v);
+          double last_ok = 0;
+          for (double dt = 1e-8; dt <= 2 * L.limit; dt *= 1.25) {
+            if (!impact_stays_physical(integ, E, A, rv.R, rv.v, dt)) break;
+            last_ok = dt;
+          }
+          const bool safe_ok = impact_stays_physical(integ, E, A, rv.R, rv.v, L.safe);
+          std::printf(
+              "{\"integrator\": \"%s\", \"E\": %g, \"A\": %g, \"R\": %g, \"v\": %g, "
+              "\"measured_limit\": %.4g, \"predicted_limit\": %.4g, \"predicted_safe\": %.4g, "
+              "\"safe_step_stable\": %s}\n",
+              hf::integrator_name(integ), E, A, rv.R, rv.v, last_ok, L.limit, L.safe,
+              safe_ok ? "true" : "false");
+          std::fflush(stdout);
+        }
+  return 0;
+}
