@@ -54,11 +54,13 @@ void pair_block_generic(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
   pair_block_chunked<Law>(P, nl, mat, dt, b);
 }
 #if defined(__x86_64__) && defined(__GNUC__)
-template <class Law, class Mat>
+template <class Law, class Mat, bool kJac = false>
 HF_TARGET_AVX512 void pair_block_avx512(ParticleArrays& P, NeighborList& nl, const Mat& mat,
                                         double dt, int b) {
   if constexpr (std::is_same_v<Mat, UniformMaterial>)
-    avx512::pair_block<Law>(P, nl, mat, dt, b);
+    avx512::pair_block<Law, kJac>(P, nl, mat, dt, b);
+  else if constexpr (kJac)
+    pair_block_jacobian<Law>(P, nl, mat, dt, b);
   else
     pair_block_chunked<Law>(P, nl, mat, dt, b);
 }
@@ -334,14 +336,17 @@ class Engine {
         const bool next = s + 1 < nsteps;
         int moved = 0;
         for (int b; (b = e.schedule_.claim(par, tid)) >= 0;) {
-          if constexpr (kInt == Integrator::kImplicitDamping)  // the plain kernel, with blocks
-            pair_block_jacobian<Law>(P, nl, mat, dt, b);
-          else
+          // The implicit damping adds each contact's damping block: the AVX-512 kernel does,
+          // else the plain per-pair kernel (the portable chunked kernel has no such variant).
+          constexpr bool kJac = kInt == Integrator::kImplicitDamping;
 #if defined(__x86_64__) && defined(__GNUC__)
-              if (e.settings.isa == Isa::kAvx512)
-            pair_block_avx512<Law>(P, nl, mat, dt, b);
+          if (e.settings.isa == Isa::kAvx512)
+            pair_block_avx512<Law, Mat, kJac>(P, nl, mat, dt, b);
           else
 #endif
+              if constexpr (kJac)
+            pair_block_jacobian<Law>(P, nl, mat, dt, b);
+          else
             pair_block_generic<Law>(P, nl, mat, dt, b);
           profile_mark(prof, StepProfile::kPairs, t);
           if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, tid, moved, prof);
@@ -483,9 +488,10 @@ inline void Engine::check_health(const Diagnostics& d) const {
 // The limits come from two time scales of a contact of the smallest grain (mass m, radius r;
 // m_eff = m / 2, R_eff = r / 2), per material pair:
 //  - the dashpot's, q = m_eff / c with c = A E_eff sqrt(R_eff xi) at xi = 1 % of r, the overlaps
-//    of a dense bed of the paper's grains (scaled as E_eff^(-2/3) for other stiffnesses). Explicit schemes need dt below a fraction of q: on the flowing paper hopper
-//    (q = 1.2e-5 s) Gear runs at 2e-6 s and blows up at 3e-6 s (limit 0.25 q), velocity Verlet
-//    runs at 1e-5 s and blows up at 2e-5 s (limit 1.5 q). The implicit damping has no such limit.
+//    of a dense bed of the paper's grains (scaled as E_eff^(-2/3) for other stiffnesses). Explicit
+//    schemes need dt below a fraction of q: on the flowing paper hopper (q = 1.2e-5 s) Gear runs at
+//    2e-6 s and blows up at 3e-6 s (limit 0.25 q), velocity Verlet runs at 1e-5 s and blows up at
+//    2e-5 s (limit 1.5 q). The implicit damping has no such limit.
 //  - the Hertz collision time t_c(v): every integrator must resolve the collision; beyond
 //    t_c / 10 the onset of a contact at speed v is crossed in too few steps (the implicit damping
 //    blows up at 5e-5 s in a head-on paper collision at 1 m/s, t_c = 5.7e-4 s).

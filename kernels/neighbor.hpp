@@ -151,7 +151,7 @@ class NeighborList {
     for (std::size_t p = 0; p < np; ++p) {
       const auto a = P.id[pairs[p].i], b = P.id[pairs[p].j];
       const ContactHistory* h = a < b ? T.find(pair_key(a, b)) : T.find(pair_key(b, a));
-      zeta[p] = h ? (a < b ? h->zeta : -h->zeta) : Vec3{};
+      zeta[p] = h ? (a < b ? h->zeta : Vec3{} - h->zeta) : Vec3{};  // 0 - z: no -0 springs
       touching[p] = h ? h->state : std::uint8_t{kApart};
     }
 #pragma omp for schedule(static)

@@ -203,16 +203,44 @@ HF_TARGET_AVX512 HF_INLINE void rows(const Vd<G>& x, const Vd<G>& y, const Vd<G>
   for (int g = 0; g < G; ++g) rows8(x.v[g], y.v[g], z.v[g], r + 8 * g);
 }
 
-// The running sums of the lower grain i (as LowerGrainSums, pair_chunked.hpp) in 256-bit
-// registers.
+// 8 vectors of 8 lanes to 8 rows: out[l] = (a[0][l], ..., a[7][l]).
+HF_TARGET_AVX512 HF_INLINE void transpose8x8(const __m512d* a, __m512d* out) {
+  __m512d t[8];
+  for (int k = 0; k < 4; ++k) {
+    t[2 * k] = _mm512_unpacklo_pd(a[2 * k], a[2 * k + 1]);      // lanes 0, 2, 4, 6
+    t[2 * k + 1] = _mm512_unpackhi_pd(a[2 * k], a[2 * k + 1]);  // lanes 1, 3, 5, 7
+  }
+  const __m512i even = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i odd = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  const __m512i lo = _mm512_setr_epi64(0, 1, 2, 3, 8, 9, 10, 11);
+  const __m512i hi = _mm512_setr_epi64(4, 5, 6, 7, 12, 13, 14, 15);
+  // u: components 0-3, v: components 4-7; [0] lanes 0|4, [1] 2|6, [2] 1|5, [3] 3|7.
+  const __m512d u[4] = {
+      _mm512_permutex2var_pd(t[0], even, t[2]), _mm512_permutex2var_pd(t[0], odd, t[2]),
+      _mm512_permutex2var_pd(t[1], even, t[3]), _mm512_permutex2var_pd(t[1], odd, t[3])};
+  const __m512d v[4] = {
+      _mm512_permutex2var_pd(t[4], even, t[6]), _mm512_permutex2var_pd(t[4], odd, t[6]),
+      _mm512_permutex2var_pd(t[5], even, t[7]), _mm512_permutex2var_pd(t[5], odd, t[7])};
+  const int lane_lo[4] = {0, 2, 1, 3};
+  for (int k = 0; k < 4; ++k) {
+    out[lane_lo[k]] = _mm512_permutex2var_pd(u[k], lo, v[k]);
+    out[lane_lo[k] + 4] = _mm512_permutex2var_pd(u[k], hi, v[k]);
+  }
+}
+
+// The running sums of the lower grain i (as LowerGrainSums, pair_chunked.hpp) in registers:
+// force and torque (256-bit), and the damping block (512-bit, implicit damping only).
 struct RunSums {
   std::uint32_t i = ~0u;
   __m256d f, t;
+  __m512d d;
 };
-HF_TARGET_AVX512 HF_INLINE void flush(RunSums& run, Vec3a* acc_f, Vec3a* acc_t) {
+template <bool kJac = false>
+HF_TARGET_AVX512 HF_INLINE void flush(RunSums& run, Vec3a* acc_f, Vec3a* acc_t, Sym3* acc_d) {
   if (run.i == ~0u) return;
   _mm256_store_pd(&acc_f[run.i].x, run.f);
   _mm256_store_pd(&acc_t[run.i].x, run.t);
+  if constexpr (kJac) _mm512_store_pd(&acc_d[run.i].xx, run.d);
 }
 
 struct PairConsts {
@@ -221,7 +249,7 @@ struct PairConsts {
 };
 
 // One chunk of 8 G consecutive pairs starting at p0.
-template <bool kDamped, bool kFriction, int G>
+template <bool kDamped, bool kFriction, bool kJac, int G>
 HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
                                       std::uint32_t p0, std::uint32_t split, RunSums& run) {
   constexpr int kN = 8 * G;
@@ -276,6 +304,30 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
 
   Vd<G> Fx = mul(fn, nx), Fy = mul(fn, ny), Fz = mul(fn, nz);
   __m256d Tir[kN], Tjr[kN];
+  // Implicit damping: each contact's block w c n n^T, c = A s, for both grains (pair_one's
+  // kJacobian, the same products), as 8-double rows (xx, yy, zz, xy, xz, yz, 0, 0) per lane.
+  __m512d Dir[kJac ? kN : 1], Djr[kJac ? kN : 1];
+  if constexpr (kJac && kDamped) {
+    Mk<G> pos = cmp<_CMP_GT_OQ>(fn, zero);
+    for (int g = 0; g < G; ++g) pos.m[g] &= on.m[g];
+    const Vd<G> cd = mul(set1<G>(k.A), s);
+    const Vd<G> one = set1<G>(1.0);
+    const Vd<G> mi = load<true, G>(P.mass.data(), pp), mj = load<false, G>(P.mass.data(), pp);
+    const Vd<G> imi = load<true, G>(P.inv_mass.data(), pp),
+                imj = load<false, G>(P.inv_mass.data(), pp);
+    const Vd<G> cw[2] = {mul(cd, add(one, mul(mi, imj))), mul(cd, add(one, mul(mj, imi)))};
+    for (int side = 0; side < 2; ++side) {
+      const Vd<G> cx = mul(cw[side], nx), cy = mul(cw[side], ny), cz = mul(cw[side], nz);
+      const Vd<G> comp[6] = {mul(cx, nx), mul(cy, ny), mul(cz, nz),
+                             mul(cx, ny), mul(cx, nz), mul(cy, nz)};
+      for (int g = 0; g < G; ++g) {
+        __m512d a[8];
+        for (int c = 0; c < 6; ++c) a[c] = _mm512_maskz_mov_pd(pos.m[g], comp[c].v[g]);
+        a[6] = a[7] = _mm512_setzero_pd();
+        transpose8x8(a, (side == 0 ? Dir : Djr) + 8 * g);
+      }
+    }
+  }
   if constexpr (kFriction) {
     // CundallStrack::force.
     const Vd<G> vtx = sub(vx, mul(vn, nx)), vty = sub(vy, mul(vn, ny)), vtz = sub(vz, mul(vn, nz));
@@ -349,13 +401,15 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   // a padded Vec3a added as one 256-bit vector (the same three additions).
   Vec3a* acc_f = nl.acc.force.data();
   Vec3a* acc_t = nl.acc.torque.data();
+  Sym3* acc_d = nl.acc.damping.data();
   const std::size_t n = P.size();
   for (int l = 0; l < kN; ++l) {
     if (pp[l].i != run.i) {
-      flush(run, acc_f, acc_t);
+      flush<kJac>(run, acc_f, acc_t, acc_d);
       run.i = pp[l].i;
       run.f = _mm256_load_pd(&acc_f[run.i].x);
       run.t = _mm256_load_pd(&acc_t[run.i].x);
+      if constexpr (kJac) run.d = _mm512_load_pd(&acc_d[run.i].xx);
     }
     const std::uint32_t j = pp[l].j;
     const std::size_t js = j + (j >= split ? n : 0);
@@ -367,11 +421,16 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
       double* at = &acc_t[js].x;
       _mm256_store_pd(at, _mm256_sub_pd(_mm256_load_pd(at), Tjr[l]));
     }
+    if constexpr (kJac && kDamped) {
+      run.d = _mm512_add_pd(run.d, Dir[l]);
+      double* ad = &acc_d[js].xx;
+      _mm512_store_pd(ad, _mm512_add_pd(_mm512_load_pd(ad), Djr[l]));
+    }
   }
 }
 
 // Block b: chunks of 16 pairs, then one of 8, in vector registers, the remainder pair by pair.
-template <class Law>
+template <class Law, bool kJac = false>
 HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const UniformMaterial& mat,
                                  double dt, int b) {
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
@@ -382,13 +441,13 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
   RunSums run;
-  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, 2>(P, nl, k, p0, split, run);
+  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, kJac, 2>(P, nl, k, p0, split, run);
   if (p0 + 8 <= p1) {
-    chunk<kDamped, kFriction, 1>(P, nl, k, p0, split, run);
+    chunk<kDamped, kFriction, kJac, 1>(P, nl, k, p0, split, run);
     p0 += 8;
   }
-  flush(run, nl.acc.force.data(), nl.acc.torque.data());
-  for (; p0 < p1; ++p0) pair_one<Law>(P, nl, mat, dt, p0, split);
+  flush<kJac>(run, nl.acc.force.data(), nl.acc.torque.data(), nl.acc.damping.data());
+  for (; p0 < p1; ++p0) pair_one<Law, UniformMaterial, kJac>(P, nl, mat, dt, p0, split);
 }
 
 }  // namespace hf::avx512

@@ -513,10 +513,11 @@ Engine hopper_engine(Integrator integ) {
 // pair_chunked.hpp): same operations in the same order, so the same bits. Run on the hopper
 // packing (cone and plug walls, random motion, several re-sorts) for each contact law the engine
 // instantiates; AVX-512 on 2 threads against portable on 1, so both claims are checked at once.
-void isa_agree(bool friction, bool damping) {
+void isa_agree(bool friction, bool damping, Integrator integ = Integrator::kGear) {
   if (detect_isa() != Isa::kAvx512) GTEST_SKIP() << "this CPU has no AVX-512";
-  Engine a = hopper_engine(Integrator::kGear), b = hopper_engine(Integrator::kGear);
+  Engine a = hopper_engine(integ), b = hopper_engine(integ);
   for (Engine* e : {&a, &b}) {
+    if (integ == Integrator::kImplicitDamping) e->settings.dt = 1e-5;
     e->settings.skin = 0.05 * kR;
     e->settings.friction = friction;
     e->settings.normal_damping = damping;
@@ -546,6 +547,13 @@ TEST(EngineIsa, Avx512AgreesWithPortableToTheBitPaperLaw) {
 }
 TEST(EngineIsa, Avx512AgreesWithPortableToTheBitNoDamping) {
   isa_agree(true, false);
+}
+// The implicit damping: the AVX-512 kernel's damping blocks against the plain per-pair kernel's.
+TEST(EngineIsa, Avx512AgreesWithPlainToTheBitImplicitDamping) {
+  isa_agree(true, true, Integrator::kImplicitDamping);
+}
+TEST(EngineIsa, Avx512AgreesWithPlainToTheBitImplicitDampingFrictionless) {
+  isa_agree(false, true, Integrator::kImplicitDamping);
 }
 TEST(EngineIsa, Avx512AgreesWithPortableToTheBitFrictionless) {
   isa_agree(false, true);
