@@ -10,6 +10,8 @@ Hopper: every branch RUNS/<integrator>_<dt> of scripts/trade_runs.sh that finish
 with the same options (the steady window from --t-start to the end, the fit and Mass Flow Index
 ranges of the reference run gear_1e-6, error blocks of 4 snapshots) into RUN/analysis_trade/,
 and compared with the reference: z = (X - X_ref) / sqrt(err^2 + err_ref^2).
+Stability: build/hf_stability_map's lines (--stability docs/stability_map.jsonl), drawn as
+OUT/figures/stability_map.png and tabulated.
 Cost: scripts/trade_timing.sh's medians (wall seconds per simulated second on 2 cores).
 Writes OUT/trade_tables.md (included by docs/trade.md), OUT/trade_hopper.json and the figures
 OUT/figures/trade_restitution.png, OUT/figures/trade_pareto.png.
@@ -32,6 +34,53 @@ RHOS = (0.05, 0.10, 0.15)  # m, where v_c and v_w are compared
 def load_jsonl(path):
     with open(path) as f:
         return [json.loads(line) for line in f if line.strip()]
+
+
+def chi2_sf(x, k):
+    """P(chi^2_k > x), closed forms for integer k (no scipy needed)."""
+    if k % 2 == 0:
+        t, term, tot = x / 2, 1.0, 0.0
+        for i in range(k // 2):
+            if i:
+                term *= t / i
+            tot += term
+        return math.exp(-t) * tot
+    tot = math.erfc(math.sqrt(x / 2))
+    term = math.sqrt(2 * x / math.pi) * math.exp(-x / 2)
+    for i in range(1, (k + 1) // 2):
+        tot += term
+        term *= x / (2 * i + 1)
+    return tot
+
+
+def fill(doc, name, text):
+    """Replaces what stands between <!-- BEGIN name --> and <!-- END name --> in doc (a file)."""
+    if not os.path.exists(doc):
+        return
+    s = open(doc).read()
+    b, e = f"<!-- BEGIN {name} -->", f"<!-- END {name} -->"
+    if b in s and e in s:
+        s = s[:s.index(b) + len(b)] + "\n" + text.strip() + "\n" + s[s.index(e):]
+        with open(doc, "w") as f:
+            f.write(s)
+
+
+def impact_summary(rows):
+    """e / e_ref for A = 0.01 s at the four speeds, every integrator and stable dt."""
+    out = ["| integrator | dt (s) | grain-grain | grain-plane |", "|---|---|---|---|"]
+    keys = sorted({(r["integrator"], r["dt"]) for r in rows if r["A"] == 0.01},
+                  key=lambda k: (["gear", "verlet", "implicit_damping"].index(k[0]), k[1]))
+    for integ, dt in keys:
+        cells = []
+        for target in ("grain", "plane"):
+            c = []
+            for v in (0.01, 0.1, 1.0, 3.0):
+                r = next(x for x in rows if x["A"] == 0.01 and x["integrator"] == integ and
+                         x["dt"] == dt and x["target"] == target and x["v"] == v)
+                c.append(f"{r['e'] / r['e_ref']:.3f}" if r["stable"] else "blows up")
+            cells.append(", ".join(c))
+        out.append(f"| {integ} | {dt:g} | {cells[0]} | {cells[1]} |")
+    return "\n".join(out)
 
 
 def impact_tables(rows):
@@ -90,6 +139,48 @@ def plot_restitution(rows, path):
     print("figure:", path)
 
 
+def stability_section(rows, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    integs = ["gear", "verlet", "implicit_damping"]
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), sharey=True)
+    As = sorted({r["A"] for r in rows})
+    for ax, integ in zip(axes, integs):
+        for k, A in enumerate(As):
+            sel = sorted((r for r in rows if r["integrator"] == integ and r["A"] == A and
+                          r["R"] == 0.005 and r["v"] == 3), key=lambda r: r["E"])
+            if not sel:
+                continue
+            E = [r["E"] for r in sel]
+            ax.plot(E, [r["predicted_limit"] for r in sel], color=f"C{k}", ls="--")
+            ok = [r for r in sel if r["measured_limit"] > 0]
+            ax.plot([r["E"] for r in ok], [r["measured_limit"] for r in ok], color=f"C{k}",
+                    marker="o", ls="-", label=f"A = {A:g} s")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("E (Pa)")
+        ax.set_title(f"{integ}: measured (solid) vs predicted (dashed)")
+    axes[0].set_ylabel("largest stable dt (s), head-on impact at 3 m/s, R = 5 mm")
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    print("figure:", path)
+    out = ["\n## Stability map (closed two-grain impact)\n",
+           "Largest stable dt (s) measured on a ladder of ratio 1.25 (up to twice the predicted "
+           "limit: a measured value at the top of the ladder means 'at least'), against the "
+           "predicted limit; `safe ok` says whether the impact at the predicted safe step stays "
+           "physical. 0: not physical at any step (overlap beyond 0.2 R: outside Hertz, e.g. "
+           "soft grains at 3 m/s without damping).\n",
+           "| integrator | E (Pa) | A (s) | R (m) | v (m/s) | measured | predicted limit | "
+           "predicted safe | safe ok |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['integrator']} | {r['E']:g} | {r['A']:g} | {r['R']:g} | {r['v']:g} | "
+                   f"{r['measured_limit']:.3g} | {r['predicted_limit']:.3g} | "
+                   f"{r['predicted_safe']:.3g} | {'yes' if r['safe_step_stable'] else 'no'} |")
+    return "\n".join(out) + "\n"
+
+
 def analyse(run, t_start, extra):
     out = os.path.join(run, "analysis_trade")
     cmd = [HF, "analyze", run, "--out", out, "--t-start", str(t_start), "--error-block", "4"] + extra
@@ -131,12 +222,19 @@ def main():
     ap.add_argument("--impacts", default=os.path.join(HERE, "..", "docs", "trade_impacts.jsonl"))
     ap.add_argument("--runs", default=os.path.join(HERE, "..", "runs", "trade"))
     ap.add_argument("--timing", default=os.path.join(HERE, "..", "docs", "trade_timing.json"))
+    ap.add_argument("--stability", default=os.path.join(HERE, "..", "docs", "stability_map.jsonl"))
     ap.add_argument("--t-start", type=float, default=0.85)
     ap.add_argument("--out", default=os.path.join(HERE, "..", "docs"))
     a = ap.parse_args()
     os.makedirs(os.path.join(a.out, "figures"), exist_ok=True)
     md = ["<!-- written by scripts/trade_report.py -->", "## Impacts", impact_tables(load_jsonl(a.impacts))]
     plot_restitution(load_jsonl(a.impacts), os.path.join(a.out, "figures", "trade_restitution.png"))
+    doc = os.path.join(a.out, "trade.md")
+    fill(doc, "impacts", impact_summary(load_jsonl(a.impacts)))
+
+    if os.path.exists(a.stability):
+        md.append(stability_section(load_jsonl(a.stability),
+                                    os.path.join(a.out, "figures", "stability_map.png")))
 
     timing = {}
     if os.path.exists(a.timing):
@@ -186,22 +284,22 @@ def main():
     for e in results:
         if ref_cost and e.get("wall_s_per_sim_s"):
             e["speedup"] = ref_cost / e["wall_s_per_sim_s"]
-    with open(os.path.join(a.out, "trade_hopper.json"), "w") as f:
-        json.dump(results, f, indent=1)
 
+    hopper_start = len(md) + 1
     md.append("## The hopper (a60_D8R, from one steady state at 0.8 s, window "
               f"{a.t_start:g} s to the end)\n")
     md.append("Each observable as value ± standard error; below it z against gear at 1e-6 s. "
               "Cost: wall seconds per simulated second on 2 threads (median of the timing runs).\n")
-    md.append("| run | exit | cost (s/s) | speed-up | " + " | ".join(names) + " | max abs z |")
-    md.append("|---|---|---|---|" + "---|" * len(names) + "---|")
+    md.append("| run | exit | cost (s/s) | speed-up | " + " | ".join(names) +
+              " | max abs z | chi2 / dof (p) |")
+    md.append("|---|---|---|---|" + "---|" * len(names) + "---|---|")
     order = lambda e: (["gear", "verlet", "implicit_damping"].index(e["integrator"]), e["dt"])
     for e in sorted(results, key=order):
         cost = f"{e['wall_s_per_sim_s']:.0f}" if e.get("wall_s_per_sim_s") else "-"
         sp = f"{e['speedup']:.1f}x" if e.get("speedup") else "-"
         if "observables" not in e:
             md.append(f"| {e['run']} | {e['exit_code']} | {cost} | {sp} | " +
-                      " | ".join("blew up" if e["exit_code"] == 3 else "-" for _ in names) + " | - |")
+                      " | ".join("blew up" if e["exit_code"] == 3 else "-" for _ in names) + " | - | - |")
             continue
         vals = []
         for k in names:
@@ -211,7 +309,26 @@ def main():
         zs = [abs(v) for v in e["z"].values() if v is not None]
         mz = max(zs) if zs else float("nan")
         e["max_abs_z"] = mz
-        md.append(f"| {e['run']} | 0 | {cost} | {sp} | " + " | ".join(vals) + f" | {mz:.1f} |")
+        c2 = sum(z * z for z in zs)
+        e["chi2"], e["dof"] = c2, len(zs)
+        e["p"] = chi2_sf(c2, len(zs)) if zs else float("nan")
+        md.append(f"| {e['run']} | 0 | {cost} | {sp} | " + " | ".join(vals) +
+                  f" | {mz:.1f} | {c2 / max(1, len(zs)):.2f} ({e['p']:.2g}) |")
+    with open(os.path.join(a.out, "trade_hopper.json"), "w") as f:
+        json.dump(results, f, indent=1)
+    hopper_lines = md[hopper_start:]
+    fill(doc, "hopper", "\n".join(hopper_lines))
+    if timing:
+        ct = ["| setting | wall s per simulated s (median) | range | speed-up vs gear 1e-6 s |",
+              "|---|---|---|---|"]
+        for name in sorted(timing, key=lambda n: (["gear", "verlet", "implicit"].index(n.split("_")[0]),
+                                                  float(n.rsplit("_", 1)[1]))):
+            t = timing[name]
+            sp = f"{ref_cost / t['median']:.1f}x" if ref_cost else "-"
+            ct.append(f"| {name} | {t['median']:.0f} | {t['min']:.0f}-{t['max']:.0f} | {sp} |")
+        fill(doc, "cost", "\n".join(ct))
+        md.append("\n## Cost\n")
+        md.extend(ct)
     with open(os.path.join(a.out, "trade_tables.md"), "w") as f:
         f.write("\n".join(md) + "\n")
     print("wrote", os.path.join(a.out, "trade_tables.md"))
@@ -232,6 +349,7 @@ def main():
                 ax.annotate(f"{e['integrator']} {e['dt']:g}", (e["speedup"], y), fontsize=7,
                             xytext=(3, 3), textcoords="offset points")
         axes[0].axhline(2, color="k", lw=0.8)
+        axes[0].set_yscale("symlog", linthresh=1)
         axes[0].set_ylabel("max |z| over the observables vs gear 1e-6 s")
         axes[1].set_ylabel("max relative difference vs gear 1e-6 s")
         for ax in axes:

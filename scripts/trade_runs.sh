@@ -16,7 +16,7 @@ HF=${HOPPERFLOW:-build/hopperflow}
 RUNS=${1:-runs/trade}
 T_BRANCH=${2:-0.8}
 T_END=${3:-1.3}
-SETTINGS=${SETTINGS:-"gear:1e-6 gear:2e-6 verlet:5e-6 verlet:1e-5 implicit_damping:5e-6 implicit_damping:1e-5 implicit_damping:2e-5 implicit_damping:3e-5 implicit_damping:5e-5"}
+SETTINGS=${SETTINGS:-"gear:1e-6 gear:2e-6 verlet:5e-6 verlet:1e-5 implicit_damping:5e-6 implicit_damping:1e-5 implicit_damping:2e-5 implicit_damping:2.5e-5 implicit_damping:4e-5 implicit_damping:5e-5"}
 mkdir -p "$RUNS"
 lock() { flock /tmp/hopperflow.lock "$@"; }  # never time two runs at once
 
@@ -36,10 +36,14 @@ for s in $SETTINGS; do
     lock "$HF" run --resume "$d" --until "$T_END" -q
   else
     rm -rf "$d"
-    lock "$HF" run --branch "$src" --out "$d" --dt "$dt" --integrator "$integ" --until "$T_END" -q
+    # --allow-unstable-dt: the trade maps where a setting fails, too. The branch time must be a
+    # whole number of steps of dt.
+    lock "$HF" run --branch "$src" --out "$d" --dt "$dt" --integrator "$integ" --until "$T_END" \
+      -q --allow-unstable-dt
   fi
   rc=$?
   set -e
+  mkdir -p "$d"
   echo "$rc" > "$d/exit_code"
   if [[ $rc -eq 0 ]]; then
     lock "$HF" analyze "$d" > "$d/analyze.log" 2>&1 || echo "analyze failed: $d/analyze.log"

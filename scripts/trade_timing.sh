@@ -11,7 +11,7 @@ HF=${HOPPERFLOW:-build/hopperflow}
 SRC=${1:-runs/trade/source}
 SPAN=${2:-0.02}
 REPS=${3:-3}
-SETTINGS=${SETTINGS:-"gear:1e-6 gear:2e-6 verlet:5e-6 verlet:1e-5 implicit_damping:5e-6 implicit_damping:1e-5 implicit_damping:2e-5 implicit_damping:3e-5"}
+SETTINGS=${SETTINGS:-"gear:1e-6 gear:2e-6 verlet:5e-6 verlet:1e-5 implicit_damping:5e-6 implicit_damping:1e-5 implicit_damping:2e-5 implicit_damping:2.5e-5 implicit_damping:4e-5 implicit_damping:5e-5"}
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
 t0=$(/usr/bin/python3 -c "import json; print(json.load(open('$SRC/summary.json'))['time_s'])")
