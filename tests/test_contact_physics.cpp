@@ -673,3 +673,91 @@ TEST(ContactPhysicsCone, GrainRestsOnOrificeRimEdge) {
     EXPECT_LT(hf::norm(r.drift - hf::dot(r.drift, u) * u), 1e-9);
   }
 }
+
+// ============================================================================================
+// 6. Extremes of the scene, for every integrator: a single grain falling freely with gravity
+//    along x, a grain at rest without gravity, and a grain of a tenth the radius resting on a
+//    large one (size ratio 10), against the exact results.
+// ============================================================================================
+
+namespace {
+struct ExtremeCase {
+  hf::Integrator integ;
+  double dt;
+};
+constexpr ExtremeCase kExtremeCases[] = {{hf::Integrator::kGear, 1e-6},
+                                         {hf::Integrator::kVerlet, 5e-6},
+                                         {hf::Integrator::kImplicitDamping, 1e-5}};
+}  // namespace
+
+TEST(SceneExtremes, SingleGrainFallsExactlyWithGravityAlongX) {
+  // No contact: x(t) = x0 + v0 t + g t^2 / 2 is a polynomial of degree 2, which Gear's predictor
+  // and Verlet's kick-drift integrate exactly up to rounding (tolerance 1e-12 m on 0.45 m).
+  for (const ExtremeCase c : kExtremeCases) {
+    SCOPED_TRACE(hf::integrator_name(c.integ));
+    hf::Engine e = make_engine(paper_pair());
+    e.settings.integrator = c.integ;
+    e.settings.dt = c.dt;
+    e.settings.gravity = {kG, 0, 0};
+    e.particles.add(0, {0, 0, 0}, {0, 0.1, 0}, {}, kR, kRho, 0);
+    e.init();
+    const double t = 0.3;
+    e.run(std::lround(t / c.dt));
+    EXPECT_NEAR(e.particles.pos[0].x, 0.5 * kG * t * t, 1e-12);
+    EXPECT_NEAR(e.particles.pos[0].y, 0.1 * t, 1e-12);
+    EXPECT_NEAR(e.particles.vel[0].x, kG * t, 1e-10);  // 3e5 roundings of 3 m/s
+  }
+}
+
+TEST(SceneExtremes, GrainAtRestWithoutGravityStaysExactly) {
+  for (const ExtremeCase c : kExtremeCases) {
+    SCOPED_TRACE(hf::integrator_name(c.integ));
+    hf::Engine e = make_engine(paper_pair());
+    e.settings.integrator = c.integ;
+    e.settings.dt = c.dt;
+    e.settings.gravity = {0, 0, 0};
+    e.particles.add(0, {0.01, 0.02, 0.03}, {}, {}, kR, kRho, 0);
+    e.init();
+    e.run(1000);
+    EXPECT_EQ(e.particles.pos[0].x, 0.01);
+    EXPECT_EQ(e.particles.pos[0].y, 0.02);
+    EXPECT_EQ(e.particles.pos[0].z, 0.03);
+  }
+}
+
+TEST(SceneExtremes, SmallGrainRestsOnLargeOneWithHertzOverlapOrTheStepIsRefused) {
+  // A grain of radius R/10 on top of a grain of radius R held by a plane below it, gravity -z.
+  // The small grain's dashpot time m_eff / c is 100 times shorter than the large one's (q ~ r^2):
+  // with the paper's A, Gear and Verlet at their usual steps are far beyond their limit for it
+  // (measured: they settle to 38 % and 50 % of the Hertz overlap, the grain chattering), and a
+  // run is refused before it starts (the limit checked here is the one `run` applies); so is
+  // the implicit damping at 1e-5 s (the small grains' collision time). At its advised step it
+  // gives the static overlap
+  // (m_s g / (E_eff sqrt(R_eff)))^(2/3), R_eff = R r / (R + r), to 1e-4 relative.
+  for (const ExtremeCase c : kExtremeCases) {
+    SCOPED_TRACE(hf::integrator_name(c.integ));
+    hf::Engine e = make_engine(paper_pair());
+    e.settings.integrator = c.integ;
+    e.settings.dt = c.dt;
+    const double r = 0.1 * kR;
+    e.walls.planes.push_back({{0, 0, 0}, {0, 0, 1}, 0, true});
+    e.particles.add(0, {0, 0, kR}, {}, {}, kR, kRho, 0);
+    e.particles.add(1, {0, 0, 2 * kR + r + 1e-6}, {}, {}, r, kRho, 0);
+    e.init();
+    const hf::Engine::StepLimits L = e.step_limits(3.0);
+    EXPECT_GT(c.dt, L.limit) << "a run at the usual step would not be refused";
+    if (c.integ != hf::Integrator::kImplicitDamping) continue;  // their safe steps: ~1e-8 s
+    // The implicit damping at its advised step for these grains (the small ones' collision).
+    e.settings.dt = L.safe;
+    e.init();
+    e.run(std::lround(0.3 / L.safe));
+    const std::size_t b = index_of(e.particles, 0), s = index_of(e.particles, 1);
+    const double xi = kR + r - hf::norm(e.particles.pos[s] - e.particles.pos[b]);
+    const double m_s = kRho * 4.0 / 3.0 * M_PI * r * r * r;
+    const double r_eff = kR * r / (kR + r);
+    const double xi_static = std::pow(m_s * kG / (kEeff * std::sqrt(r_eff)), 2.0 / 3.0);
+    std::printf("%s: small-on-large overlap %.6e (Hertz %.6e, rel %+.1e)\n",
+                hf::integrator_name(c.integ), xi, xi_static, xi / xi_static - 1);
+    EXPECT_NEAR(xi / xi_static, 1.0, 1e-4);
+  }
+}
