@@ -108,7 +108,7 @@ endif()
 
 # Tests of the nightly performance regression check (scripts/perf-ab), label "perfab":
 #   perfab_stats           the statistics and the command line on synthetic data (seconds)
-#   perfab_e2e_identical   hf_bench against hf_bench_slow with no delay: must pass (exit 0)
+#   perfab_e2e_identical   hf_bench_slow (no delay) against a copy of itself: must pass (exit 0)
 #   perfab_e2e_slowed      hf_bench against hf_bench_slow with a delay of half a step: must
 #                          be caught (exit 1); skipped (77) while the benchmark lacks the hook
 # The end-to-end tests time benchmarks, so they run alone (RUN_SERIAL). They share perf-ab's

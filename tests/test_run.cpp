@@ -808,6 +808,23 @@ TEST(ConfigParse, PresetsSetIntegratorAndStepAndKeysOverrideThem) {
   EXPECT_THROW(with("preset = \"fastest\"\n"), hf::ConfigError);
 }
 
+// The implicit damping resumes to the bit too (its damping blocks are rebuilt each step; the
+// checkpoint holds everything else): the same scene at the same dt, straight and split.
+TEST(RunResume, ImplicitDampingUntilHalfThenResumeIsBitIdentical) {
+  const std::string scene =
+      replace(kHopperScene, "dt = 2e-6", "dt = 2e-6\nintegrator = \"implicit_damping\"");
+  const fs::path file = write_file(base_dir() / "hopper_implicit.toml", scene);
+  const fs::path a = fresh("implicit_straight"), b = fresh("implicit_half");
+  const Exit x = cli({"run", file.string(), "--out", a.string(), "-q"});
+  ASSERT_TRUE(x.exited && x.code == 0) << x;
+  const Exit h = cli(
+      {"run", file.string(), "--out", b.string(), "-q", "--until", std::to_string(kHopperT / 2)});
+  ASSERT_TRUE(h.exited && h.code == 0) << h;
+  const Exit r = cli({"run", "--resume", b.string(), "--until", std::to_string(kHopperT), "-q"});
+  ASSERT_TRUE(r.exited && r.code == 0) << r;
+  expect_runs_identical(a, b);
+}
+
 namespace {
 // Interrupts a run with `sig` once it has written a few snapshots, then resumes it.
 void interrupt_and_resume(int sig, const std::string& name) {

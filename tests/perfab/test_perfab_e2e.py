@@ -1,8 +1,10 @@
 #!/usr/bin/python3
 """End-to-end test of scripts/perf-ab on two real builds of hf_bench from the same source.
 
-  --mode identical   hf_bench against hf_bench_slow with no delay (HF_BENCH_INJECT_DELAY_US=0):
-                     two binaries of equal speed; perf-ab must pass (exit 0).
+  --mode identical   hf_bench_slow with no delay (HF_BENCH_INJECT_DELAY_US=0) against a copy of
+                     itself: two identical builds; perf-ab must pass (exit 0). (hf_bench and
+                     hf_bench_slow are compiled with different flags, so their code layout
+                     differs; measured here, that alone moved the 2-thread step by 3-15 %.)
   --mode slowed      hf_bench against hf_bench_slow with a delay of --fraction (default 0.5) of
                      the measured 1-thread step time busy-waited in every step: HEAD/BASE is
                      ~0.67 on 1 thread and lower on 2 (the delay is serial); perf-ab must catch
@@ -23,6 +25,7 @@ runs and these tests make it once between them.
 import argparse
 import json
 import os
+import shutil
 import re
 import subprocess
 import sys
@@ -101,7 +104,11 @@ def main():
 
     with tempfile.TemporaryDirectory(prefix="perfab-e2e-") as tmp:
         out = os.path.join(tmp, "result.json")
-        cmd = [sys.executable, a.perf_ab, "--base-build", a.bench, "--head-build", a.slow,
+        base = a.bench
+        if a.mode == "identical":
+            base = os.path.join(tmp, "hf_bench_slow_copy")
+            shutil.copy2(a.slow, base)
+        cmd = [sys.executable, a.perf_ab, "--base-build", base, "--head-build", a.slow,
                "--filter", name, "-n", str(a.n), "--min-time", str(a.min_time),
                "--bench-cache", bench_cache, "--cache-dir", tmp, "--no-history", "--json", out]
         print("$ " + " ".join(cmd), flush=True)
