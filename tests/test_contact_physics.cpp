@@ -761,3 +761,38 @@ TEST(SceneExtremes, SmallGrainRestsOnLargeOneWithHertzOverlapOrTheStepIsRefused)
     EXPECT_NEAR(xi / xi_static, 1.0, 1e-4);
   }
 }
+
+TEST(SceneExtremes, SettledColumnCarriesItsWeightWithHertzOverlaps) {
+  // Ten grains stacked on a plane under gravity (a single-file column, exactly vertical, so no
+  // lateral force arises): after settling, the plane carries 10 m g and the contact k-th from the
+  // top carries k m g, so its overlap is Hertz's (k m g / (E_eff sqrt(R_eff)))^(2/3) with
+  // R_eff = R/2 (R for the plane). Tolerance 1e-4 relative on every overlap, i.e. on every
+  // contact's load (measured: 5e-9 or better).
+  constexpr int kN = 10;
+  for (const ExtremeCase c : kExtremeCases) {
+    SCOPED_TRACE(hf::integrator_name(c.integ));
+    hf::Engine e = make_engine(paper_pair());
+    e.settings.integrator = c.integ;
+    e.settings.dt = c.dt;
+    e.walls.planes.push_back({{0, 0, 0}, {0, 0, 1}, 0, true});
+    for (int k = 0; k < kN; ++k)
+      e.particles.add(k, {0, 0, kR + k * (2 * kR + 1e-7)}, {}, {}, kR, kRho, 0);
+    e.init();
+    e.run(std::lround(0.3 / c.dt));
+    const double m = grain_mass();
+    double worst = 0;
+    for (int k = 0; k < kN; ++k) {
+      const std::size_t a = index_of(e.particles, k);
+      const double below =
+          k == 0 ? e.particles.pos[a].z  // to the plane
+                 : e.particles.pos[a].z - e.particles.pos[index_of(e.particles, k - 1)].z - kR;
+      const double xi = kR - below;
+      const double load = (kN - k) * m * kG;
+      const double r_eff = k == 0 ? kR : 0.5 * kR;
+      const double want = std::pow(load / (kEeff * std::sqrt(r_eff)), 2.0 / 3.0);
+      worst = std::max(worst, std::fabs(xi / want - 1));
+    }
+    std::printf("%s: column overlaps within %.1e of Hertz\n", hf::integrator_name(c.integ), worst);
+    EXPECT_LT(worst, 1e-4);
+  }
+}
