@@ -492,6 +492,8 @@ inline void Engine::check_health(const Diagnostics& d) const {
 //    schemes need dt below a fraction of q: on the flowing paper hopper (q = 1.2e-5 s) Gear runs at
 //    2e-6 s and blows up at 3e-6 s (limit 0.25 q), velocity Verlet runs at 1e-5 s and blows up at
 //    2e-5 s (limit 1.5 q). The implicit damping has no such limit.
+//  - the tangential spring's, 1 / omega_t with omega_t = sqrt(k_t / (2/7 m_eff)) (a sphere's
+//    contact point; explicit in every integrator): limit 1 / omega_t, safe 0.2 / omega_t;
 //  - the Hertz collision time t_c(v): every integrator must resolve the collision; beyond
 //    t_c / 10 the onset of a contact at speed v is crossed in too few steps (the implicit damping
 //    blows up at 5e-5 s in a head-on paper collision at 1 m/s, t_c = 5.7e-4 s).
@@ -511,7 +513,7 @@ inline Engine::StepLimits Engine::step_limits(double v) const {
     return out;
   }
   const double m_eff = 0.5 * m, r_eff = 0.5 * rmin;
-  double q = 1e300, tc = 1e300;
+  double q = 1e300, tc = 1e300, wt = 0;
   for (int a = 0; a < params.materials(); ++a)
     for (int b = 0; b < params.materials(); ++b) {
       const PairParams& pp = params.get(a, b);
@@ -521,6 +523,8 @@ inline Engine::StepLimits Engine::step_limits(double v) const {
           std::clamp(0.01 * std::pow(5e7 / std::max(pp.E_eff, 1.0), 2.0 / 3.0), 1e-4, 0.05);
       const double c = pp.E_eff * std::sqrt(r_eff * xi_rel * rmin) * pp.A;
       if (settings.normal_damping && c > 0) q = std::min(q, m_eff / c);
+      // The tangential spring at the contact point of two spheres: effective mass 2/7 m_eff.
+      if (settings.friction && pp.k_t > 0) wt = std::max(wt, std::sqrt(3.5 * pp.k_t / m_eff));
       if (pp.E_eff > 0)
         tc = std::min(
             tc, 3.2181 * std::pow(m_eff * m_eff / (r_eff * pp.E_eff * pp.E_eff * std::max(v, 1e-3)),
@@ -540,10 +544,16 @@ inline Engine::StepLimits Engine::step_limits(double v) const {
   }
   const double q_limit = fq_limit > 0 ? fq_limit * q : 1e300;
   const double q_safe = fq_safe > 0 ? fq_safe * q : 1e300;
-  out.limit = std::min(q_limit, tc / 10);
-  out.safe = std::min(q_safe, tc_safe);
+  // Every integrator treats the tangential spring explicitly: dt omega_t below 1 (limit), 0.2
+  // (safe). For the paper's k_t = 100 N/m, 1 / omega_t = 2.4 ms: never binding.
+  const double t_limit = wt > 0 ? 1.0 / wt : 1e300, t_safe = wt > 0 ? 0.2 / wt : 1e300;
+  out.limit = std::min({q_limit, tc / 10, t_limit});
+  out.safe = std::min({q_safe, tc_safe, t_safe});
   std::ostringstream cause;
-  if (q_limit < tc / 10)
+  if (t_limit <= std::min(q_limit, tc / 10))
+    cause << "the tangential spring (k_t = " << params.get(0, 0).k_t
+          << " N/m, 1 / omega_t = " << t_limit << " s)";
+  else if (q_limit < tc / 10)
     cause << "the normal damping (m_eff / c = " << q
           << " s at 1 % overlap, A = " << params.get(0, 0).A << " s), which the "
           << integrator_name(settings.integrator) << " integrator treats explicitly";

@@ -149,7 +149,8 @@ def stability_section(rows, path):
     for ax, integ in zip(axes, integs):
         for k, A in enumerate(As):
             sel = sorted((r for r in rows if r["integrator"] == integ and r["A"] == A and
-                          r["R"] == 0.005 and r["v"] == 3), key=lambda r: r["E"])
+                          r["R"] == 0.005 and r["v"] == 3 and "k_t" not in r),
+                         key=lambda r: r["E"])
             if not sel:
                 continue
             E = [r["E"] for r in sel]
@@ -172,10 +173,11 @@ def stability_section(rows, path):
            "predicted limit; `safe ok` says whether the impact at the predicted safe step stays "
            "physical. 0: not physical at any step (overlap beyond 0.2 R: outside Hertz, e.g. "
            "soft grains at 3 m/s without damping).\n",
-           "| integrator | E (Pa) | A (s) | R (m) | v (m/s) | measured | predicted limit | "
-           "predicted safe | safe ok |", "|---|---|---|---|---|---|---|---|---|"]
+           "| integrator | E (Pa) | A (s) | R (m) | v (m/s) | k_t (N/m), mu, v_t (m/s) | measured | "
+           "predicted limit | predicted safe | safe ok |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        out.append(f"| {r['integrator']} | {r['E']:g} | {r['A']:g} | {r['R']:g} | {r['v']:g} | "
+        tang = f"{r['k_t']:g}, {r['mu']:g}, {r['v_t']:g}" if "k_t" in r else "100, 0.5, 0 (head-on)"
+        out.append(f"| {r['integrator']} | {r['E']:g} | {r['A']:g} | {r['R']:g} | {r['v']:g} | {tang} | "
                    f"{r['measured_limit']:.3g} | {r['predicted_limit']:.3g} | "
                    f"{r['predicted_safe']:.3g} | {'yes' if r['safe_step_stable'] else 'no'} |")
     return "\n".join(out) + "\n"

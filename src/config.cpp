@@ -209,8 +209,12 @@ MaterialSpec read_material(Reader& r) {
   m.k_t = r.non_negative("k_t", 100, "N/m");
   m.gamma_t = r.non_negative("gamma_t", 0.1, "kg/s");
   m.A = r.non_negative("A", 0.01, "s");
-  if (m.k_t == 0 && m.mu_s > 0)
-    r.fail("k_t", r.get("k_t"), "must be > 0 when friction is on (mu_s > 0)");
+  // Even with mu_s = 0 the law divides by k_t when it cuts the spring back (a k_t of 0 gave
+  // NaN at the first sliding contact, found by the stability map's k_t sweep).
+  if (m.k_t == 0)
+    r.fail("k_t", r.get("k_t"),
+           "must be > 0: the Cundall-Strack spring's stiffness (for grains without tangential "
+           "forces set [physics] friction = false)");
   r.finish();
   return m;
 }

@@ -211,17 +211,18 @@ inline EngineImpact engine_impact(Target target, double v, const hf::PairParams&
 // Two grains (radius R, 8000 kg/m^3, k_t = 100 N/m, gamma_t = 0.1 kg/s, mu = 0.5, E, A) meeting
 // head-on at speed v without gravity: the stability map's closed scene.
 inline hf::Engine stability_engine(hf::Integrator integ, double E, double A, double R, double v,
-                                   double dt) {
+                                   double dt, double k_t = 100, double mu = 0.5, double v_t = 0) {
   hf::Engine e;
   e.params = hf::ParamTable(1);
-  e.params.set(0, 0, {0.5 * E, A, 100, 0.1, 0.5, 0.5});
+  e.params.set(0, 0, {0.5 * E, A, k_t, 0.1, mu, mu});
   e.settings.dt = dt;
   e.settings.integrator = integ;
   e.settings.gravity = {0, 0, 0};
   e.settings.normal_damping = A > 0;
   const double gap = 20.5 * v * dt;
-  e.particles.add(0, {-R - 0.5 * gap, 0, 0}, {0.5 * v, 0, 0}, {0, 0, 0}, R, 8000, 0);
-  e.particles.add(1, {R + 0.5 * gap, 0, 0}, {-0.5 * v, 0, 0}, {0, 0, 0}, R, 8000, 0);
+  // v_t: a tangential (y) relative velocity, for an oblique impact that loads the spring.
+  e.particles.add(0, {-R - 0.5 * gap, 0, 0}, {0.5 * v, 0.5 * v_t, 0}, {0, 0, 0}, R, 8000, 0);
+  e.particles.add(1, {R + 0.5 * gap, 0, 0}, {-0.5 * v, -0.5 * v_t, 0}, {0, 0, 0}, R, 8000, 0);
   e.init();
   return e;
 }
@@ -234,8 +235,8 @@ inline double total_energy(const hf::Engine& e) {
 // Runs the impact to separation (or 3 contact times, at most 2e5 steps); true when the state
 // stays finite, check_health() passes and the energy never rises 1e-3 above its start.
 inline bool impact_stays_physical(hf::Integrator integ, double E, double A, double R, double v,
-                                  double dt) {
-  hf::Engine e = stability_engine(integ, E, A, R, v, dt);
+                                  double dt, double k_t = 100, double mu = 0.5, double v_t = 0) {
+  hf::Engine e = stability_engine(integ, E, A, R, v, dt, k_t, mu, v_t);
   const double tc = e.hertz_contact_time(v);
   // Overdamped contacts last ~A; cap the work at 2e5 steps.
   const double span = std::min(3.0 * std::max(tc, std::min(A, 0.02)) + 40 * dt, 2e5 * dt);
@@ -250,7 +251,7 @@ inline bool impact_stays_physical(hf::Integrator integ, double E, double A, doub
       return false;
     }
     if (total_energy(e) > e0 * (1 + 1e-3)) return false;
-    const double sep = std::fabs(e.particles.pos[1].x - e.particles.pos[0].x);
+    const double sep = hf::norm(e.particles.pos[1] - e.particles.pos[0]);
     if (sep < 2 * R) touched = true;
     if (touched && sep > 2 * R) return true;  // separated
   }

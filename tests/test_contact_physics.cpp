@@ -796,3 +796,26 @@ TEST(SceneExtremes, SettledColumnCarriesItsWeightWithHertzOverlaps) {
     EXPECT_LT(worst, 1e-4);
   }
 }
+
+TEST(SceneExtremes, GrainAtTheConeVertexFallsFreely) {
+  // Below the orifice the truncated cone has no wall: a grain at its vertex region (on the axis,
+  // one radius above the apex, far from the rim: alpha = 60 deg, D = 8 R puts the rim 7.1 R
+  // away) touches nothing and falls as z0 - g t^2 / 2, for every integrator.
+  const double alpha = 60 * M_PI / 180;
+  for (const ExtremeCase c : kExtremeCases) {
+    SCOPED_TRACE(hf::integrator_name(c.integ));
+    hf::Engine e = make_engine(paper_pair());
+    e.settings.integrator = c.integ;
+    e.settings.dt = c.dt;
+    e.walls.cones.push_back(hf::ConeWall{alpha, 8 * kR, 0.2, 0, true});
+    e.particles.add(0, {0, 0, kR}, {}, {}, kR, kRho, 0);
+    e.init();
+    EXPECT_EQ(e.wall_contacts.active(), 0u);
+    const double t = 0.05;
+    e.run(std::lround(t / c.dt));
+    EXPECT_NEAR(e.particles.pos[0].z, kR - 0.5 * kG * t * t, 1e-12);
+    EXPECT_EQ(e.particles.pos[0].x, 0.0);
+    EXPECT_EQ(e.particles.pos[0].y, 0.0);
+    EXPECT_EQ(e.diagnostics().wall_contacts, 0u);
+  }
+}

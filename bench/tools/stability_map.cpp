@@ -7,7 +7,10 @@
 // largest step of a geometric ladder (ratio 1.25, from 1e-8 s) below which every rung is stable.
 // One JSON line per (integrator, E, A, R, v).
 //
-//   build/hf_stability_map [--quick] > docs/stability_map.jsonl
+// Then, for the tangential spring and friction, oblique impacts (1 m/s tangential) over k_t
+// (0 to 1e6 N/m) and mu (0 to 1) at the paper's E and A.
+//
+//   build/hf_stability_map [--quick | --tangential] > docs/stability_map.jsonl
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -20,6 +23,8 @@ using hf_impact::stability_engine;
 
 int main(int argc, char** argv) {
   const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
+  // --tangential: only the k_t / mu sweep of oblique impacts.
+  const bool tangential_only = argc > 1 && std::strcmp(argv[1], "--tangential") == 0;
   const std::vector<double> Es =
       quick ? std::vector<double>{1e8} : std::vector<double>{1e6, 1e7, 1e8, 1e9, 1e10, 1e11};
   const std::vector<double> As =
@@ -34,6 +39,7 @@ int main(int argc, char** argv) {
     for (const RV rv : rvs)
       for (double E : Es)
         for (double A : As) {
+          if (tangential_only) continue;
           if ((rv.R != 0.005 || rv.v != 3.0) && !(E == 1e8 && (A == 0.01 || A == 1e-5))) continue;
           const hf::Engine::StepLimits L =
               stability_engine(integ, E, A, rv.R, rv.v, 1e-6).step_limits(rv.v);
@@ -51,5 +57,28 @@ int main(int argc, char** argv) {
               safe_ok ? "true" : "false");
           std::fflush(stdout);
         }
+  // The tangential spring and friction: oblique impacts (1 m/s tangential) at the paper's E and A.
+  for (hf::Integrator integ :
+       {hf::Integrator::kGear, hf::Integrator::kVerlet, hf::Integrator::kImplicitDamping})
+    for (double k_t : {0.0, 1e2, 1e4, 1e6})
+      for (double mu : {0.0, 0.5, 1.0}) {
+        if (quick && (k_t != 1e6 || mu != 1.0)) continue;
+        const double E = 1e8, A = 0.01, R = 0.005, v = 3.0, v_t = 1.0;
+        const hf::Engine::StepLimits L =
+            stability_engine(integ, E, A, R, v, 1e-6, k_t, mu, v_t).step_limits(v);
+        double last_ok = 0;
+        for (double dt = 1e-8; dt <= 2 * L.limit; dt *= 1.25) {
+          if (!impact_stays_physical(integ, E, A, R, v, dt, k_t, mu, v_t)) break;
+          last_ok = dt;
+        }
+        const bool safe_ok = impact_stays_physical(integ, E, A, R, v, L.safe, k_t, mu, v_t);
+        std::printf(
+            "{\"integrator\": \"%s\", \"E\": %g, \"A\": %g, \"R\": %g, \"v\": %g, "
+            "\"k_t\": %g, \"mu\": %g, \"v_t\": %g, \"measured_limit\": %.4g, "
+            "\"predicted_limit\": %.4g, \"predicted_safe\": %.4g, \"safe_step_stable\": %s}\n",
+            hf::integrator_name(integ), E, A, R, v, k_t, mu, v_t, last_ok, L.limit, L.safe,
+            safe_ok ? "true" : "false");
+        std::fflush(stdout);
+      }
   return 0;
 }
