@@ -290,7 +290,7 @@ def main():
     hopper_start = len(md) + 1
     md.append("## The hopper (a60_D8R, from one steady state at 0.8 s, window "
               f"{a.t_start:g} s to the end)\n")
-    md.append("Each observable as value ± standard error; below it z against gear at 1e-6 s. "
+    md.append("Each observable as value ± standard error, with z against gear at 1e-6 s in brackets. "
               "Cost: wall seconds per simulated second on 2 threads (median of the timing runs).\n")
     md.append("| run | exit | cost (s/s) | speed-up | " + " | ".join(names) +
               " | max abs z | chi2 / dof (p) |")
