@@ -81,17 +81,9 @@ TEST(Blowup, AdviceFollowsTheIntegratorAndItsSafeStepRunsStably) {
   for (hf::Integrator integ :
        {hf::Integrator::kGear, hf::Integrator::kVerlet, hf::Integrator::kImplicitDamping}) {
     SCOPED_TRACE(hf::integrator_name(integ));
+    // Two paper grains (E = 1e8 Pa, A = 0.01 s) meeting head-on at 3 m/s.
     const auto make = [&](double dt) {
-      hf::Engine e;
-      e.params = hf::ParamTable(1);
-      e.params.set(0, 0, {5e7, 0.01, 100, 0.1, 0.8, 0.6});
-      e.settings.dt = dt;
-      e.settings.integrator = integ;
-      e.settings.gravity = {0, 0, 0};
-      e.particles.add(0, {0, 0, 0}, {1.5, 0, 0}, {}, 0.005, 8000, 0);
-      e.particles.add(1, {0.0102, 0, 0}, {-1.5, 0, 0}, {}, 0.005, 8000, 0);
-      e.init();
-      return e;
+      return hf_impact::stability_engine(integ, 1e8, 0.01, 0.005, 3.0, dt);
     };
     hf::Engine e = make(5e-4);
     std::string msg;

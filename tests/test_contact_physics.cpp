@@ -688,6 +688,13 @@ struct ExtremeCase {
 constexpr ExtremeCase kExtremeCases[] = {{hf::Integrator::kGear, 1e-6},
                                          {hf::Integrator::kVerlet, 5e-6},
                                          {hf::Integrator::kImplicitDamping, 1e-5}};
+// The paper's material with the case's integrator and step.
+hf::Engine extreme_engine(const ExtremeCase& c) {
+  hf::Engine e = make_engine(paper_pair());
+  e.settings.integrator = c.integ;
+  e.settings.dt = c.dt;
+  return e;
+}
 }  // namespace
 
 TEST(SceneExtremes, SingleGrainFallsExactlyWithGravityAlongX) {
@@ -695,9 +702,7 @@ TEST(SceneExtremes, SingleGrainFallsExactlyWithGravityAlongX) {
   // and Verlet's kick-drift integrate exactly up to rounding (tolerance 1e-12 m on 0.45 m).
   for (const ExtremeCase c : kExtremeCases) {
     SCOPED_TRACE(hf::integrator_name(c.integ));
-    hf::Engine e = make_engine(paper_pair());
-    e.settings.integrator = c.integ;
-    e.settings.dt = c.dt;
+    hf::Engine e = extreme_engine(c);
     e.settings.gravity = {kG, 0, 0};
     e.particles.add(0, {0, 0, 0}, {0, 0.1, 0}, {}, kR, kRho, 0);
     e.init();
@@ -712,9 +717,7 @@ TEST(SceneExtremes, SingleGrainFallsExactlyWithGravityAlongX) {
 TEST(SceneExtremes, GrainAtRestWithoutGravityStaysExactly) {
   for (const ExtremeCase c : kExtremeCases) {
     SCOPED_TRACE(hf::integrator_name(c.integ));
-    hf::Engine e = make_engine(paper_pair());
-    e.settings.integrator = c.integ;
-    e.settings.dt = c.dt;
+    hf::Engine e = extreme_engine(c);
     e.settings.gravity = {0, 0, 0};
     e.particles.add(0, {0.01, 0.02, 0.03}, {}, {}, kR, kRho, 0);
     e.init();
@@ -736,9 +739,7 @@ TEST(SceneExtremes, SmallGrainRestsOnLargeOneWithHertzOverlapOrTheStepIsRefused)
   // (m_s g / (E_eff sqrt(R_eff)))^(2/3), R_eff = R r / (R + r), to 1e-4 relative.
   for (const ExtremeCase c : kExtremeCases) {
     SCOPED_TRACE(hf::integrator_name(c.integ));
-    hf::Engine e = make_engine(paper_pair());
-    e.settings.integrator = c.integ;
-    e.settings.dt = c.dt;
+    hf::Engine e = extreme_engine(c);
     const double r = 0.1 * kR;
     e.walls.planes.push_back({{0, 0, 0}, {0, 0, 1}, 0, true});
     e.particles.add(0, {0, 0, kR}, {}, {}, kR, kRho, 0);
@@ -771,9 +772,7 @@ TEST(SceneExtremes, SettledColumnCarriesItsWeightWithHertzOverlaps) {
   constexpr int kN = 10;
   for (const ExtremeCase c : kExtremeCases) {
     SCOPED_TRACE(hf::integrator_name(c.integ));
-    hf::Engine e = make_engine(paper_pair());
-    e.settings.integrator = c.integ;
-    e.settings.dt = c.dt;
+    hf::Engine e = extreme_engine(c);
     e.walls.planes.push_back({{0, 0, 0}, {0, 0, 1}, 0, true});
     for (int k = 0; k < kN; ++k)
       e.particles.add(k, {0, 0, kR + k * (2 * kR + 1e-7)}, {}, {}, kR, kRho, 0);
@@ -804,9 +803,7 @@ TEST(SceneExtremes, GrainAtTheConeVertexFallsFreely) {
   const double alpha = 60 * M_PI / 180;
   for (const ExtremeCase c : kExtremeCases) {
     SCOPED_TRACE(hf::integrator_name(c.integ));
-    hf::Engine e = make_engine(paper_pair());
-    e.settings.integrator = c.integ;
-    e.settings.dt = c.dt;
+    hf::Engine e = extreme_engine(c);
     e.walls.cones.push_back(hf::ConeWall{alpha, 8 * kR, 0.2, 0, true});
     e.particles.add(0, {0, 0, kR}, {}, {}, kR, kRho, 0);
     e.init();

@@ -702,11 +702,15 @@ TEST(RunResume, ReferenceRunHasReinsertionsOnBothSidesOfTheSplit) {
   EXPECT_EQ(checkpoint_step(a), kHopperSteps);
 }
 
+// `run SCENE --out DIR --until T -q`.
+static Exit run_until(const fs::path& scene, const fs::path& out, double t) {
+  return cli({"run", scene.string(), "--out", out.string(), "-q", "--until", std::to_string(t)});
+}
+
 TEST(RunResume, UntilHalfThenResumeIsBitIdentical) {
   const fs::path& a = straight_run();
   const fs::path b = fresh("until_half");
-  const Exit h = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q", "--until",
-                      std::to_string(kHopperT / 2)});
+  const Exit h = run_until(hopper_scene_file(), b, kHopperT / 2);
   ASSERT_TRUE(h.exited && h.code == 0) << h;
   ASSERT_EQ(checkpoint_step(b), kHopperSteps / 2);
   const Exit r = cli({"run", "--resume", b.string(), "--until", std::to_string(kHopperT), "-q"});
@@ -720,8 +724,7 @@ TEST(RunResume, UntilHalfThenResumeIsBitIdentical) {
 TEST(RunBranch, SameSettingsReproduceTheStraightRunAndOtherSettingsRescale) {
   const fs::path& a = straight_run();
   const fs::path b = fresh("branch_src");
-  const Exit h = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q", "--until",
-                      std::to_string(kHopperT / 2)});
+  const Exit h = run_until(hopper_scene_file(), b, kHopperT / 2);
   ASSERT_TRUE(h.exited && h.code == 0) << h;
   const fs::path c = fresh("branch_same");
   const Exit x = cli({"run", "--branch", b.string(), "--out", c.string(), "--until",
@@ -863,8 +866,7 @@ void interrupt_and_resume(int sig, const std::string& name) {
 TEST(RunResume, ComparisonCatchesAResumeThatLosesContactSprings) {
   const fs::path& a = straight_run();
   const fs::path b = fresh("lost_springs");
-  const Exit h = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q", "--until",
-                      std::to_string(kHopperT / 2)});
+  const Exit h = run_until(hopper_scene_file(), b, kHopperT / 2);
   ASSERT_TRUE(h.exited && h.code == 0) << h;
   {
     const hf::SceneSpec s = hf::load_scene((b / "scene.toml").string());

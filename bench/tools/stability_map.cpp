@@ -21,6 +21,32 @@
 using hf_impact::impact_stays_physical;
 using hf_impact::stability_engine;
 
+namespace {
+
+// One point of the map: the ladder from 1e-8 s up to twice the predicted limit, the predicted
+// safe step, one JSON line. k_t, mu and v_t are printed only for the oblique sweep.
+void measure(hf::Integrator integ, double E, double A, double R, double v, double k_t, double mu,
+             double v_t, bool oblique) {
+  const hf::Engine::StepLimits L =
+      stability_engine(integ, E, A, R, v, 1e-6, k_t, mu, v_t).step_limits(v);
+  double last_ok = 0;
+  for (double dt = 1e-8; dt <= 2 * L.limit; dt *= 1.25) {
+    if (!impact_stays_physical(integ, E, A, R, v, dt, k_t, mu, v_t)) break;
+    last_ok = dt;
+  }
+  const bool safe_ok = impact_stays_physical(integ, E, A, R, v, L.safe, k_t, mu, v_t);
+  std::printf("{\"integrator\": \"%s\", \"E\": %g, \"A\": %g, \"R\": %g, \"v\": %g, ",
+              hf::integrator_name(integ), E, A, R, v);
+  if (oblique) std::printf("\"k_t\": %g, \"mu\": %g, \"v_t\": %g, ", k_t, mu, v_t);
+  std::printf(
+      "\"measured_limit\": %.4g, \"predicted_limit\": %.4g, \"predicted_safe\": %.4g, "
+      "\"safe_step_stable\": %s}\n",
+      last_ok, L.limit, L.safe, safe_ok ? "true" : "false");
+  std::fflush(stdout);
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   const bool quick = argc > 1 && std::strcmp(argv[1], "--quick") == 0;
   // --tangential: only the k_t / mu sweep of oblique impacts.
@@ -41,21 +67,7 @@ int main(int argc, char** argv) {
         for (double A : As) {
           if (tangential_only) continue;
           if ((rv.R != 0.005 || rv.v != 3.0) && !(E == 1e8 && (A == 0.01 || A == 1e-5))) continue;
-          const hf::Engine::StepLimits L =
-              stability_engine(integ, E, A, rv.R, rv.v, 1e-6).step_limits(rv.v);
-          double last_ok = 0;
-          for (double dt = 1e-8; dt <= 2 * L.limit; dt *= 1.25) {
-            if (!impact_stays_physical(integ, E, A, rv.R, rv.v, dt)) break;
-            last_ok = dt;
-          }
-          const bool safe_ok = impact_stays_physical(integ, E, A, rv.R, rv.v, L.safe);
-          std::printf(
-              "{\"integrator\": \"%s\", \"E\": %g, \"A\": %g, \"R\": %g, \"v\": %g, "
-              "\"measured_limit\": %.4g, \"predicted_limit\": %.4g, \"predicted_safe\": %.4g, "
-              "\"safe_step_stable\": %s}\n",
-              hf::integrator_name(integ), E, A, rv.R, rv.v, last_ok, L.limit, L.safe,
-              safe_ok ? "true" : "false");
-          std::fflush(stdout);
+          measure(integ, E, A, rv.R, rv.v, 100, 0.5, 0, false);
         }
   // The tangential spring and friction: oblique impacts (1 m/s tangential) at the paper's E and A.
   for (hf::Integrator integ :
@@ -63,22 +75,7 @@ int main(int argc, char** argv) {
     for (double k_t : {0.0, 1e2, 1e4, 1e6})
       for (double mu : {0.0, 0.5, 1.0}) {
         if (quick && (k_t != 1e6 || mu != 1.0)) continue;
-        const double E = 1e8, A = 0.01, R = 0.005, v = 3.0, v_t = 1.0;
-        const hf::Engine::StepLimits L =
-            stability_engine(integ, E, A, R, v, 1e-6, k_t, mu, v_t).step_limits(v);
-        double last_ok = 0;
-        for (double dt = 1e-8; dt <= 2 * L.limit; dt *= 1.25) {
-          if (!impact_stays_physical(integ, E, A, R, v, dt, k_t, mu, v_t)) break;
-          last_ok = dt;
-        }
-        const bool safe_ok = impact_stays_physical(integ, E, A, R, v, L.safe, k_t, mu, v_t);
-        std::printf(
-            "{\"integrator\": \"%s\", \"E\": %g, \"A\": %g, \"R\": %g, \"v\": %g, "
-            "\"k_t\": %g, \"mu\": %g, \"v_t\": %g, \"measured_limit\": %.4g, "
-            "\"predicted_limit\": %.4g, \"predicted_safe\": %.4g, \"safe_step_stable\": %s}\n",
-            hf::integrator_name(integ), E, A, R, v, k_t, mu, v_t, last_ok, L.limit, L.safe,
-            safe_ok ? "true" : "false");
-        std::fflush(stdout);
+        measure(integ, 1e8, 0.01, 0.005, 3.0, k_t, mu, 1.0, true);
       }
   return 0;
 }
