@@ -53,6 +53,45 @@ struct HertzNormal {
     const double fn = kDamped ? s * (xi + p.A * xi_dot) : s * xi;
     return fn > 0.0 ? fn : 0.0;
   }
+  // The dashpot's coefficient c (kg/s) of the implicit-damping integrator over the step's cell
+  // (integrators.hpp). The dashpot force is kE sqrt(xi) A dxi/dt = dG/dt with
+  // G(x) = (2/3) A kE x^(3/2), so its impulse over any motion is the change of G, whatever the
+  // velocity did on the way. The kick at a step's node (overlap xi, approach rate xi_dot at the
+  // half step before it) stands for the cell [lo, hi] between the midpoints of the drifts on
+  // either side: lo = xi - (dt/2) xi_dot, hi = xi + (dt/2) u with u the rate after the kick.
+  // c is the secant (G(hi) - G(lo)) / (hi - lo), so the kicks' dashpot impulses sum to the exact
+  // G differences; u comes from two trapezoidal steps of the contact as an isolated pair
+  // (inv_meff = 1/m_i + 1/m_j, 1/m for a wall). For a contact that starts at this step (fresh)
+  // G(lo) is taken as G(0) = 0: the onset between the nodes is in this cell. rx = sqrt(xi),
+  // s = kE rx. c is bounded by 2 A kE sqrt(max(xi, lo, hi)) (an inconsistent fresh cell, such
+  // as two grains placed in contact, can have hi - lo -> 0); the secant of the convex G never
+  // exceeds A kE sqrt(max(lo, hi)) otherwise.
+  static HF_INLINE double cell_secant(double g, double cap, double lo, double hi, double b,
+                                      bool whole) {
+    const double a = hi > 0.0 ? std::sqrt(hi) : 0.0;
+    const double r =
+        whole ? g * ((a * a + a * b + b * b) / (a + b)) : g * ((a * a * a - b * b * b) / (hi - lo));
+    const double rp = r > 0.0 ? r : 0.0;  // also NaN -> 0
+    const double m = a > cap ? a : cap;   // cap holds max(sqrt(xi), sqrt(lo)) here
+    const double lim = (3.0 * g) * m;
+    return rp < lim ? rp : lim;
+  }
+  static HF_INLINE double cell_damping(const PairParams& p, double kE, double xi, double rx,
+                                       double xi_dot, double dt, double inv_meff, bool fresh) {
+    const double g = (2.0 / 3.0) * p.A * kE;
+    const double hdt = 0.5 * dt;
+    const double lo = xi - hdt * xi_dot;
+    const double b = lo > 0.0 && !fresh ? std::sqrt(lo) : 0.0;
+    const double m0 = rx > b ? rx : b;
+    const double fel = (kE * rx) * xi;
+    const double hi0 = xi + hdt * xi_dot;
+    const double c1 = cell_secant(g, m0, lo, hi0, b, lo > 0.0 && hi0 > 0.0 && !fresh);
+    const double f1 = fel + c1 * xi_dot;
+    const double u1 =
+        f1 > 0.0 ? xi_dot - (dt * f1 * inv_meff) / (1.0 + hdt * c1 * inv_meff) : xi_dot;
+    const double hi1 = xi + hdt * u1;
+    return cell_secant(g, m0, lo, hi1, b, lo > 0.0 && hi1 > 0.0 && !fresh);
+  }
   // Elastic energy stored in the contact (J): integral of the elastic part.
   static inline double energy(const PairParams& p, double xi, double sqrt_reff) {
     return 0.4 * p.E_eff * sqrt_reff * xi * xi * std::sqrt(xi);
@@ -127,22 +166,54 @@ struct ContactForce {
 // Evaluates one contact between i and j. n: unit vector from i to j; xi: overlap (m);
 // v_rel: velocity of j's contact point relative to i's (m/s). zeta and state are the contact's
 // history (state kApart for a contact that starts now); both are updated.
+// The tangential part of a contact whose clamped normal force is c.fn (vn = v_rel . n).
+template <class Law>
+HF_INLINE void add_tangential(ContactForce& c, const PairParams& p, Vec3 n, Vec3 v_rel, double vn,
+                              double dt, Vec3& zeta, std::uint8_t& state) {
+  c.force = c.fn * n;
+  if constexpr (Law::TangentialLaw::kHasFriction) {
+    const Vec3 v_t = v_rel - vn * n;
+    c.ft = Law::TangentialLaw::force(p, n, v_t, c.fn, dt, zeta, state);
+    c.force += c.ft;
+  } else {
+    state = kSticking;
+  }
+}
+
 template <class Law>
 HF_INLINE ContactForce contact_force(const PairParams& p, Vec3 n, double xi, Vec3 v_rel,
                                      double sqrt_reff, double dt, Vec3& zeta, std::uint8_t& state) {
   const double vn = dot(v_rel, n);
   const double xi_dot = -vn;  // approaching (vn < 0) increases the overlap
-  const double fn = Law::NormalLaw::force(p, xi, xi_dot, sqrt_reff);
   ContactForce c;
-  c.fn = fn;
-  c.force = fn * n;
-  if constexpr (Law::TangentialLaw::kHasFriction) {
-    const Vec3 v_t = v_rel - vn * n;
-    c.ft = Law::TangentialLaw::force(p, n, v_t, fn, dt, zeta, state);
-    c.force += c.ft;
+  c.fn = Law::NormalLaw::force(p, xi, xi_dot, sqrt_reff);
+  add_tangential<Law>(c, p, n, v_rel, vn, dt, zeta, state);
+  return c;
+}
+
+// The same for the implicit-damping integrator: the normal force's dashpot takes the cell's
+// coefficient (HertzNormal::cell_damping), F_n = max(0, s xi + c xi_dot), and c is returned in
+// cd for the damping block (0 where F_n is clamped, or without damping). inv_meff: 1/m_i + 1/m_j
+// (1/m for a wall). A contact whose state is kApart starts at this step.
+template <class Law>
+HF_INLINE ContactForce contact_force_implicit(const PairParams& p, Vec3 n, double xi, Vec3 v_rel,
+                                              double sqrt_reff, double dt, double inv_meff,
+                                              Vec3& zeta, std::uint8_t& state, double& cd) {
+  const double vn = dot(v_rel, n);
+  const double xi_dot = -vn;
+  ContactForce c;
+  if constexpr (Law::NormalLaw::kHasDamping) {
+    const double kE = p.E_eff * sqrt_reff, rx = std::sqrt(xi);
+    const double cc =
+        Law::NormalLaw::cell_damping(p, kE, xi, rx, xi_dot, dt, inv_meff, state == kApart);
+    const double f = (kE * rx) * xi + cc * xi_dot;
+    c.fn = f > 0.0 ? f : 0.0;
+    cd = c.fn > 0.0 ? cc : 0.0;  // a clamped force does not depend on the velocity
   } else {
-    state = kSticking;
+    c.fn = Law::NormalLaw::force(p, xi, xi_dot, sqrt_reff);
+    cd = 0.0;
   }
+  add_tangential<Law>(c, p, n, v_rel, vn, dt, zeta, state);
   return c;
 }
 

@@ -55,8 +55,14 @@ HF_INLINE void pair_one(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
   const double ai = radius[i] - 0.5 * xi, aj = radius[j] - 0.5 * xi;
   Vec3 v_rel = P.vel[j] - P.vel[i];
   if constexpr (kFriction) v_rel -= cross(ai * P.omega[i] + aj * P.omega[j], nrm);
-  const ContactForce c = contact_force<Law>(mat.pair(P.material[i], P.material[j]), nrm, xi, v_rel,
-                                            nl.sqrt_reff[p], dt, nl.zeta[p], nl.touching[p]);
+  const PairParams& pp = mat.pair(P.material[i], P.material[j]);
+  double cd = 0.0;  // the damping coefficient of the implicit damping (kg/s)
+  ContactForce c;
+  if constexpr (kJacobian)
+    c = contact_force_implicit<Law>(pp, nrm, xi, v_rel, nl.sqrt_reff[p], dt,
+                                    P.inv_mass[i] + P.inv_mass[j], nl.zeta[p], nl.touching[p], cd);
+  else
+    c = contact_force<Law>(pp, nrm, xi, v_rel, nl.sqrt_reff[p], dt, nl.zeta[p], nl.touching[p]);
   Vec3a* acc_f = nl.acc.force.data();
   Vec3a* acc_t = nl.acc.torque.data();
   const std::size_t js = j + (j >= split ? P.size() : 0);
@@ -69,8 +75,6 @@ HF_INLINE void pair_one(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
   }
   if constexpr (kJacobian && Law::NormalLaw::kHasDamping) {
     if (c.fn > 0.0) {  // a clamped force does not depend on the velocity
-      const PairParams& pp = mat.pair(P.material[i], P.material[j]);
-      const double cd = pp.A * (pp.E_eff * nl.sqrt_reff[p] * std::sqrt(xi));  // kg/s
       Sym3* D = nl.acc.damping.data();
       add_outer(D[i], cd * (1.0 + P.mass[i] * P.inv_mass[j]), nrm);
       add_outer(D[js], cd * (1.0 + P.mass[j] * P.inv_mass[i]), nrm);
@@ -116,16 +120,18 @@ HF_INLINE void wall_contact(const ParticleArrays& P, const WallSet& walls, WallC
   const double xi = r - g.d, a = r - xi;
   Vec3 v_rel = -P.vel[k];
   if constexpr (Law::TangentialLaw::kHasFriction) v_rel -= cross(a * P.omega[k], g.n);
-  const ContactForce cf =
-      contact_force<Law>(mat.pair(P.material[k], static_cast<std::uint8_t>(walls.material(w))), g.n,
-                         xi, v_rel, std::sqrt(r), dt, W.zeta[c], W.touching[c]);
+  const PairParams& pp = mat.pair(P.material[k], static_cast<std::uint8_t>(walls.material(w)));
+  double cd = 0.0;
+  ContactForce cf;
+  if constexpr (kJacobian)
+    cf = contact_force_implicit<Law>(pp, g.n, xi, v_rel, std::sqrt(r), dt, P.inv_mass[k], W.zeta[c],
+                                     W.touching[c], cd);
+  else
+    cf = contact_force<Law>(pp, g.n, xi, v_rel, std::sqrt(r), dt, W.zeta[c], W.touching[c]);
   F -= cf.force;
   if constexpr (Law::TangentialLaw::kHasFriction) T -= a * cross(g.n, cf.ft);
   if constexpr (kJacobian && Law::NormalLaw::kHasDamping) {
-    if (cf.fn > 0.0) {
-      const PairParams& pp = mat.pair(P.material[k], static_cast<std::uint8_t>(walls.material(w)));
-      add_outer(*D, pp.A * (pp.E_eff * std::sqrt(r) * std::sqrt(xi)), g.n);
-    }
+    if (cf.fn > 0.0) add_outer(*D, cd, g.n);
   }
 }
 

@@ -27,11 +27,15 @@ inline Integrator integrator_from_name(const std::string& s) {
 // dashpots at the end-of-step velocity. With F evaluated at the half-step velocity v_h and
 // v_new = v_h + (dt/2) a, the dashpot force -D (v_new - v_h) linearised about v_h gives
 //   (m I + (dt/2) D) a = F + m g,   D = sum over the grain's contacts of w c n n^T,
-// c = A E_eff sqrt(R_eff xi) the contact's damping coefficient (0 where the force is clamped) and
-// w = m_i (1/m_i + 1/m_j) (1 for a wall), which makes the pair's relative normal motion exactly
-// the trapezoidal (second-order) rule for the dashpot, and bounds the block-diagonal D from
-// above so the dashpot part is stable at any step. The elastic, friction and tangential damping
-// forces stay explicit (their time scales are far longer); rest states (F = 0) are exact.
+// c the contact's damping coefficient (0 where the force is clamped) and w = m_i (1/m_i + 1/m_j)
+// (1 for a wall), which makes the pair's relative normal motion the trapezoidal (second-order)
+// rule for the dashpot, and bounds the block-diagonal D from above so the dashpot part is
+// stable at any step. c is not A E_eff sqrt(R_eff xi) sampled at the node but the secant of the
+// dashpot's exact impulse G = (2/3) A E_eff sqrt(R_eff) xi^(3/2) over the step's cell
+// (HertzNormal::cell_damping): at the onset of a fast contact, where sqrt(xi) rises steeply and
+// the dashpot stops the grains within two steps of 1e-5 s, the node sample was 5 % off in
+// restitution. The elastic, friction and tangential damping forces stay explicit (their time
+// scales are far longer); rest states (F = 0) are exact.
 
 // 4th-order Gear predictor-corrector (Poeschel & Schwager; Allen & Tildesley), five values per
 // second-order equation: x, x', x'', x''', x''''. Predictor: Taylor series. Corrector with the

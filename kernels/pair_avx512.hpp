@@ -112,6 +112,7 @@ HF_AVX512_MAP2(sub, _mm512_sub_pd)
 HF_AVX512_MAP2(mul, _mm512_mul_pd)
 HF_AVX512_MAP2(div, _mm512_div_pd)
 HF_AVX512_MAP2(max, _mm512_max_pd)  // max(f, 0) is (f > 0 ? f : 0): NaN and -0 give +0
+HF_AVX512_MAP2(min, _mm512_min_pd)  // min(a, b) is (a < b ? a : b)
 HF_AVX512_MAP2(bxor, _mm512_xor_pd)
 #undef HF_AVX512_MAP2
 template <int G>
@@ -243,6 +244,33 @@ HF_TARGET_AVX512 HF_INLINE void flush(RunSums& run, Vec3a* acc_f, Vec3a* acc_t, 
   if constexpr (kJac) _mm512_store_pd(&acc_d[run.i].xx, run.d);
 }
 
+// a & b and a & ~b, lane by lane.
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Mk<G> mand(const Mk<G>& a, const Mk<G>& b) {
+  Mk<G> r;
+  for (int g = 0; g < G; ++g) r.m[g] = a.m[g] & b.m[g];
+  return r;
+}
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Mk<G> mandn(const Mk<G>& a, const Mk<G>& b) {
+  Mk<G> r;
+  for (int g = 0; g < G; ++g) r.m[g] = a.m[g] & static_cast<__mmask8>(~b.m[g]);
+  return r;
+}
+
+// HertzNormal::cell_secant, lane by lane (the same operations).
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> cell_secant(const Vd<G>& g, const Vd<G>& cap, const Vd<G>& lo,
+                                             const Vd<G>& hi, const Vd<G>& b, const Mk<G>& whole) {
+  const Vd<G> zero = set1<G>(0.0);
+  const Vd<G> a = maskz(cmp<_CMP_GT_OQ>(hi, zero), sqrt(hi));
+  const Vd<G> aa = mul(a, a), bb = mul(b, b);
+  const Vd<G> rw = mul(g, div(add(add(aa, mul(a, b)), bb), add(a, b)));
+  const Vd<G> rp = mul(g, div(sub(mul(aa, a), mul(bb, b)), sub(hi, lo)));
+  const Vd<G> r = max(blend(whole, rp, rw), zero);
+  return min(r, mul(mul(set1<G>(3.0), g), max(a, cap)));
+}
+
 struct PairConsts {
   double E, A, kt, gt, mus, mud, dt;
   double back;  // -1 / k_t, as CundallStrack computes it
@@ -297,20 +325,50 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   // HertzNormal::force: s = E_eff sqrt(R_eff) sqrt(xi); f = s (xi + A xi_dot); F_n = max(f, 0).
   Vd<G> sr;
   for (int g = 0; g < G; ++g) sr.v[g] = _mm512_loadu_pd(nl.sqrt_reff.data() + p0 + 8 * g);
-  const Vd<G> s = mul(mul(set1<G>(k.E), sr), sqrt(xi));
+  const Vd<G> kE = mul(set1<G>(k.E), sr), rx = sqrt(xi);
+  const Vd<G> s = mul(kE, rx);
   const Vd<G> xi_dot = bxor(vn, set1<G>(-0.0));
-  const Vd<G> f = kDamped ? mul(s, add(xi, mul(set1<G>(k.A), xi_dot))) : mul(s, xi);
+  // Implicit damping: the dashpot's coefficient over the step's cell (HertzNormal::cell_damping,
+  // the same operations), and F_n = max(0, s xi + c xi_dot).
+  Vd<G> cd = zero;
+  if constexpr (kJac && kDamped) {
+    Mk<G> fresh;
+    for (int g = 0; g < G; ++g) {
+      const __m128i st8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(touching + 8 * g));
+      fresh.m[g] = _mm512_cmpeq_epi64_mask(_mm512_cvtepu8_epi64(st8), _mm512_set1_epi64(kApart));
+    }
+    const Vd<G> gg = mul(set1<G>((2.0 / 3.0) * k.A), kE);
+    const Vd<G> hdt = set1<G>(0.5 * k.dt);
+    const Vd<G> lo = sub(xi, mul(hdt, xi_dot));
+    const Mk<G> lo_in = mandn(cmp<_CMP_GT_OQ>(lo, zero), fresh);
+    const Vd<G> b = maskz(lo_in, sqrt(lo));
+    const Vd<G> m0 = max(rx, b);
+    const Vd<G> fel = mul(s, xi);
+    const Vd<G> inv_meff =
+        add(load<true, G>(P.inv_mass.data(), pp), load<false, G>(P.inv_mass.data(), pp));
+    const Vd<G> hi0 = add(xi, mul(hdt, xi_dot));
+    const Vd<G> c1 = cell_secant(gg, m0, lo, hi0, b, mand(lo_in, cmp<_CMP_GT_OQ>(hi0, zero)));
+    const Vd<G> f1 = add(fel, mul(c1, xi_dot));
+    const Vd<G> du =
+        div(mul(mul(set1<G>(k.dt), f1), inv_meff), add(set1<G>(1.0), mul(mul(hdt, c1), inv_meff)));
+    const Vd<G> u1 = blend(cmp<_CMP_GT_OQ>(f1, zero), xi_dot, sub(xi_dot, du));
+    const Vd<G> hi1 = add(xi, mul(hdt, u1));
+    cd = cell_secant(gg, m0, lo, hi1, b, mand(lo_in, cmp<_CMP_GT_OQ>(hi1, zero)));
+  }
+  const Vd<G> f = kDamped ? (kJac ? add(mul(s, xi), mul(cd, xi_dot))
+                                  : mul(s, add(xi, mul(set1<G>(k.A), xi_dot))))
+                          : mul(s, xi);
   const Vd<G> fn = max(f, zero);
 
   Vd<G> Fx = mul(fn, nx), Fy = mul(fn, ny), Fz = mul(fn, nz);
   __m256d Tir[kN], Tjr[kN];
-  // Implicit damping: each contact's block w c n n^T, c = A s, for both grains (pair_one's
-  // kJacobian, the same products), as 8-double rows (xx, yy, zz, xy, xz, yz, 0, 0) per lane.
+  // Implicit damping: each contact's block w c n n^T (c the cell's, above), for both grains
+  // (pair_one's kJacobian, the same products), as 8-double rows (xx, yy, zz, xy, xz, yz, 0, 0) per
+  // lane.
   __m512d Dir[kJac ? kN : 1], Djr[kJac ? kN : 1];
   if constexpr (kJac && kDamped) {
     Mk<G> pos = cmp<_CMP_GT_OQ>(fn, zero);
     for (int g = 0; g < G; ++g) pos.m[g] &= on.m[g];
-    const Vd<G> cd = mul(set1<G>(k.A), s);
     const Vd<G> one = set1<G>(1.0);
     const Vd<G> mi = load<true, G>(P.mass.data(), pp), mj = load<false, G>(P.mass.data(), pp);
     const Vd<G> imi = load<true, G>(P.inv_mass.data(), pp),

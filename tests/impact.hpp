@@ -150,17 +150,18 @@ struct EngineImpact {
 enum class Target { kGrain, kPlane };
 
 // Head-on impact at approach speed v without gravity: two equal grains (m_eff = m/2,
-// R_eff = R/2) or one grain on a plane (m_eff = m, R_eff = R).
+// R_eff = R/2) or one grain on a plane (m_eff = m, R_eff = R). phase in [0, 1): where between
+// two steps the first touch falls (the gap closes in 20 + phase steps).
 inline EngineImpact engine_impact(Target target, double v, const hf::PairParams& p,
-                                  hf::Integrator integrator, double dt, bool damping,
-                                  bool friction) {
+                                  hf::Integrator integrator, double dt, bool damping, bool friction,
+                                  double phase = 0.5) {
   hf::Engine e = make_engine(p);
   e.settings.dt = dt;
   e.settings.gravity = {0, 0, 0};
   e.settings.integrator = integrator;
   e.settings.normal_damping = damping;
   e.settings.friction = friction;
-  const double gap0 = 20.5 * v * dt;  // first touch after about 20 steps
+  const double gap0 = (20.0 + phase) * v * dt;  // first touch after about 20 steps
   if (target == Target::kGrain) {
     e.particles.add(0, {-kR - 0.5 * gap0, 0, 0}, {0.5 * v, 0, 0}, {}, kR, kRho, 0);
     e.particles.add(1, {kR + 0.5 * gap0, 0, 0}, {-0.5 * v, 0, 0}, {}, kR, kRho, 0);

@@ -166,38 +166,52 @@ TEST(ContactPhysicsRestitution, GearPaperDamping) {
 }
 
 namespace {
-// e / e_ref of the implicit-damping integrator, grain-grain and grain-plane, at step dt.
+// e / e_ref of the implicit-damping integrator, grain-grain and grain-plane, at step dt, for
+// first touches at each of `phases` of a step.
 void check_implicit_restitution(double A, double dt, std::initializer_list<double> speeds,
-                                double tol_rel_slow, double tol_rel_fast) {
+                                double tol_rel_slow, double tol_rel_fast,
+                                std::initializer_list<double> phases = {0.5}) {
   for (Target tgt : {Target::kGrain, Target::kPlane})
     for (double v : speeds) {
       const double m_eff = (tgt == Target::kGrain ? 0.5 : 1.0) * grain_mass();
       const double r_eff = (tgt == Target::kGrain ? 0.5 : 1.0) * kR;
       const double xi_max = hertz_xi_max(m_eff, r_eff, v);
       const ReferenceImpact ref = reference_impact(A * v / xi_max);
-      const EngineImpact r = engine_impact(tgt, v, paper_pair(A), hf::Integrator::kImplicitDamping,
-                                           dt, /*damping=*/true, /*friction=*/true);
-      const double tol = v <= 0.1 ? tol_rel_slow : tol_rel_fast;
-      std::printf("implicit_damping %s A = %g dt = %g v = %4.2f: e / e_ref %.5f (tol %.3f)\n",
-                  tgt == Target::kGrain ? "grain-grain" : "grain-plane", A, dt, v, r.e / ref.e,
-                  tol);
-      ASSERT_TRUE(r.separated);
-      EXPECT_NEAR(r.e / ref.e, 1.0, tol) << "A = " << A << " dt = " << dt << " v = " << v;
+      for (double phase : phases) {
+        const EngineImpact r =
+            engine_impact(tgt, v, paper_pair(A), hf::Integrator::kImplicitDamping, dt,
+                          /*damping=*/true, /*friction=*/true, phase);
+        const double tol = v <= 0.1 ? tol_rel_slow : tol_rel_fast;
+        std::printf(
+            "implicit_damping %s A = %g dt = %g v = %4.2f phase %.2f: e / e_ref %.5f (tol %.3f)\n",
+            tgt == Target::kGrain ? "grain-grain" : "grain-plane", A, dt, v, phase, r.e / ref.e,
+            tol);
+        ASSERT_TRUE(r.separated);
+        EXPECT_NEAR(r.e / ref.e, 1.0, tol)
+            << "A = " << A << " dt = " << dt << " v = " << v << " phase = " << phase;
+      }
     }
 }
 }  // namespace
 
 TEST(ContactPhysicsRestitution, ImplicitDampingPaperDamping) {
   // The paper's A = 0.01 s (c dt / m_eff up to 0.9 at dt = 1e-5 s, where explicit schemes are
-  // near their limit). Measured e / e_ref: at dt = 1e-6 s 0.9989-1.0000 (it converges to the
-  // reference); at 5e-6 s 0.985-0.9995; at 1e-5 s 0.998 and 0.993 at 0.01 and 0.1 m/s, 0.974
-  // and 0.952 at 1 and 3 m/s grain-grain (0.982, 0.967 grain-plane). The error is the onset:
-  // at 3 m/s the dashpot stops the grains within about one step of 1e-5 s. Velocity Verlet at
-  // 1e-5 s is 3-26 % low. Tolerances: 2e-3 at 1e-6 s, 2 % at 5e-6 s, at 1e-5 s 1 % up to
-  // 0.1 m/s and 6 % above.
-  check_implicit_restitution(kA, 1e-6, {0.01, 0.1, 1.0, 3.0}, 2e-3, 2e-3);
-  check_implicit_restitution(kA, 5e-6, {0.01, 0.1, 1.0, 3.0}, 0.02, 0.02);
-  check_implicit_restitution(kA, 1e-5, {0.01, 0.1, 1.0, 3.0}, 0.01, 0.06);
+  // near their limit). The dashpot's impulse is taken exactly over each step's cell
+  // (HertzNormal::cell_damping). Measured e / e_ref at 0.01, 0.1, 1, 3 m/s, grain-grain: 1.0000
+  // at 1e-6 s; 1.0000-1.0004 at 5e-6 s; 1.0001, 1.0002, 1.0010, 1.0029 at 1e-5 s (grain-plane
+  // up to 1.0016). Before (the coefficient sampled at the node) 0.974 and 0.952 at 1 and
+  // 3 m/s at 1e-5 s. Tolerances: 1e-3 at 1e-6 s, 2e-3 at 5e-6 s, 6e-3 at 1e-5 s.
+  check_implicit_restitution(kA, 1e-6, {0.01, 0.1, 1.0, 3.0}, 1e-3, 1e-3);
+  check_implicit_restitution(kA, 5e-6, {0.01, 0.1, 1.0, 3.0}, 2e-3, 2e-3);
+  check_implicit_restitution(kA, 1e-5, {0.01, 0.1, 1.0, 3.0}, 6e-3, 6e-3);
+}
+
+TEST(ContactPhysicsRestitution, ImplicitDampingPaperDampingAnyOnsetPhase) {
+  // Where in a step the first touch falls matters most at 1e-5 s and 3 m/s, when the dashpot
+  // stops the grains in about two steps. Ten phases: measured within 5e-3 (the node-sampled
+  // coefficient was 0.935-1.074 over the phases at 3 m/s). Tolerance 1 %.
+  check_implicit_restitution(kA, 1e-5, {1.0, 3.0}, 0.01, 0.01,
+                             {0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9});
 }
 
 TEST(ContactPhysicsRestitution, ImplicitDampingWeakDampingAtLargeSteps) {
