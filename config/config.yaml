@@ -1,0 +1,59 @@
+# The paper's study (issue 9): alpha = 45, 60, 75 deg by D = 6, 8, 12, 16, 24 R, 20000 grains
+# each (profiles/paper/), run through fill, settling (orifice opens at 0.5 s) and discharge.
+# Run it with `snakemake --cores 2` from the repository root (workflow/README.md). A new study is a
+# new file like this one, given with `--configfile` (it replaces this file, it is not merged).
+# Paths are relative to the repository root.
+
+hopperflow: build/hopperflow   # the engine
+
+# "paper": Gear at 1e-6 s, the paper's scheme and the reference. "fast": implicit_damping at
+# 1e-5 s, within the statistical errors of "paper" on a60_D8R at 4.9x less wall time
+# (docs/trade.md). Cost on this 2-core machine: paper about 914 s of wall time per simulated s
+# at 2 threads (about 1.4 h per case at t_end = 5.5, 22 h for the 16 runs); fast about 185 s
+# per simulated s (17 min per case). Give `--config preset=fast` for the quick study.
+preset: paper
+
+t_end: 5.5     # s, simulated time to reach; the orifice opens at 0.5 s: 5 s of discharge
+t_start: 1.0   # s, start of the steady window for the analysis (it ends at t_end)
+
+# OpenMP threads per run. With `snakemake --cores 2` two 1-thread runs go side by side, a
+# 2-thread run goes alone. (measured: see workflow/README.md)
+threads: 1
+
+mem_mb: 2000          # per run job (Slurm --mem, and a limit for snakemake --resources mem_mb=...)
+runtime: 2880         # minutes per run job on Slurm (a job stopped by its time limit checkpoints
+                      # on SIGTERM and the next snakemake call resumes it)
+analyze_mem_mb: 4000  # per analyze/compare job
+analyze_runtime: 120  # minutes per analyze/compare job
+
+# extra `hopperflow analyze` options, one string per word, e.g. ["--quantity", "radial"];
+# docs/analysis.md lists them. A case may set its own.
+analyze_options: []
+
+# Each case: name, scene; optional preset, t_end, t_start, threads, mem_mb, runtime,
+# analyze_options, label (the legend in the compare figures; default "<name> (<preset>)").
+# A run's directory is results/runs/<name>__<preset>/.
+cases:
+  - {name: a45_D6R, scene: profiles/paper/a45_D6R.toml}
+  - {name: a45_D8R, scene: profiles/paper/a45_D8R.toml}
+  - {name: a45_D12R, scene: profiles/paper/a45_D12R.toml}
+  - {name: a45_D16R, scene: profiles/paper/a45_D16R.toml}
+  - {name: a45_D24R, scene: profiles/paper/a45_D24R.toml}
+  - {name: a60_D6R, scene: profiles/paper/a60_D6R.toml}
+  - {name: a60_D8R, scene: profiles/paper/a60_D8R.toml}
+  - {name: a60_D12R, scene: profiles/paper/a60_D12R.toml}
+  - {name: a60_D16R, scene: profiles/paper/a60_D16R.toml}
+  - {name: a60_D24R, scene: profiles/paper/a60_D24R.toml}
+  - {name: a75_D6R, scene: profiles/paper/a75_D6R.toml}
+  - {name: a75_D8R, scene: profiles/paper/a75_D8R.toml}
+  - {name: a75_D12R, scene: profiles/paper/a75_D12R.toml}
+  - {name: a75_D16R, scene: profiles/paper/a75_D16R.toml}
+  - {name: a75_D24R, scene: profiles/paper/a75_D24R.toml}
+  # the presets side by side on the same window (issue 9): a60_D8R also with "fast"
+  - {name: a60_D8R_fast, scene: profiles/paper/a60_D8R.toml, preset: fast}
+
+# hopperflow compare over these groups of cases: results/compare/<group>/
+groups:
+  alpha60_every_D: [a60_D6R, a60_D8R, a60_D12R, a60_D16R, a60_D24R]
+  D8R_every_alpha: [a45_D8R, a60_D8R, a75_D8R]
+  a60_D8R_presets: [a60_D8R, a60_D8R_fast]
