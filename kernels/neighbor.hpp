@@ -309,7 +309,12 @@ class NeighborList {
       nv_ = 1 + static_cast<int>(e[va_] / c);
       if (static_cast<double>(nlayers_) * nu_ * nv_ <= cap) break;
     }
-    if (nu_ * nv_ != nuv_) {  // Morton ranks of the cells of a layer
+    // Morton ranks of the cells of a layer, for this grid's shape (not only its cell count: a
+    // 4 x 6 grid after a 6 x 4 one would keep the old order, and a resumed run, which starts
+    // without tables, would order the cells differently from the straight run).
+    if (nu_ != morton_nu_ || nv_ != morton_nv_) {
+      morton_nu_ = nu_;
+      morton_nv_ = nv_;
       nuv_ = nu_ * nv_;
       std::vector<std::uint64_t> code(nuv_);
       for (int u = 0; u < nu_; ++u)
@@ -413,6 +418,7 @@ class NeighborList {
   double cutoff_ = 0, width_ = 1, cell_ = 1;
   bool built_ = false;
   int axis_ = 2, ua_ = 0, va_ = 1, nlayers_ = 1, nu_ = 1, nv_ = 1, nuv_ = 0;
+  int morton_nu_ = 0, morton_nv_ = 0;  // the shape the Morton tables were made for
 };
 
 }  // namespace hf

@@ -275,7 +275,7 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     s.preset = r.choice("preset", "none", {"none", "paper", "fast"});
     const bool fast = s.preset == "fast";
     if (s.preset == "none") s.preset.clear();
-    s.engine.dt = r.positive("dt", fast ? kFastPresetDt : 1e-6, "s");
+    s.engine.dt = r.positive("dt", fast ? kFastPresetDt : kPaperPresetDt, "s");
     if (s.engine.dt > 1e-3) r.fail("dt", r.get("dt"), "must be <= 1e-3 s for any DEM contact");
     s.duration = r.positive("duration", 1.0, "s of simulated time");
     s.engine.integrator = integrator_from_name(r.choice(
@@ -458,6 +458,10 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     h.fill_velocity = r.non_negative("fill_velocity", h.fill_velocity, "m/s");
     h.opening_time = r.non_negative("opening_time", h.opening_time, "s");
     h.reinsertion_interval = r.positive("reinsertion_interval", h.reinsertion_interval, "s");
+    // Absent: "" here, resolved by the run (run.cpp): "surface" for a new scene, "top" for the
+    // scene.toml of a run made before the key existed, which reinserted on top.
+    h.reinsertion = r.has("reinsertion") ? r.choice("reinsertion", "surface", {"surface", "top"})
+                                         : std::string();
     h.clog_time = r.positive("clog_time", h.clog_time, "s");
     h.stop_on_clog = r.choice("on_clog", "stop", {"stop", "continue"}) == "stop";
     r.finish();
@@ -551,6 +555,7 @@ std::string scene_to_toml(const SceneSpec& s) {
       << "\nlattice_spacing = " << fmt(h.lattice_spacing)
       << "\nfill_velocity = " << fmt(h.fill_velocity) << "\nopening_time = " << fmt(h.opening_time)
       << "\nreinsertion_interval = " << fmt(h.reinsertion_interval)
+      << (h.reinsertion.empty() ? "" : "\nreinsertion = \"" + h.reinsertion + "\"")
       << "\nclog_time = " << fmt(h.clog_time) << "\non_clog = \""
       << (h.stop_on_clog ? "stop" : "continue") << "\"\n";
   }

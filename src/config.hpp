@@ -87,7 +87,12 @@ struct HopperSpec {
   double fill_velocity = 0.05;        // m/s, amplitude of the random velocities at release
   double opening_time = 0.5;          // s
   double reinsertion_interval = 0.1;  // s
-  double clog_time = 0.5;             // s without any grain leaving = clog
+  // Where a discharged grain goes back: "surface" (the paper's "randomly chosen positions at the
+  // top surface of the material": a random point of the cross-section, dropped vertically onto
+  // the material below it, at rest) or "top" (above the highest grain, anywhere across).
+  // "" = not given (run.cpp resolves it).
+  std::string reinsertion = "surface";
+  double clog_time = 0.5;  // s without any grain leaving = clog
   bool stop_on_clog = true;
 };
 
@@ -103,6 +108,7 @@ struct OutputSpec {
 // The "fast" preset's step (s): the largest tested step of implicit_damping whose hopper
 // observables stay within the statistical errors of the "paper" preset (docs/trade.md).
 inline constexpr double kFastPresetDt = 1e-5;
+inline constexpr double kPaperPresetDt = 1e-6;  // the paper's step (s), with Gear
 
 struct SceneSpec {
   std::string source_path;

@@ -44,6 +44,10 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   run->add_option("--integrator", ro.integrator, "with --branch: the new integrator")
       ->check(CLI::IsMember({"gear", "verlet", "implicit_damping"}));
+  run->add_option("--preset", ro.preset,
+                  "paper (Gear, 1e-6 s) or fast (implicit_damping, 1e-5 s): the preset's time step "
+                  "and integrator instead of the scene's (docs/trade.md)")
+      ->check(CLI::IsMember({"paper", "fast"}));
   run->add_flag("--allow-unstable-dt", ro.allow_unstable_dt,
                 "run even beyond the integrator's predicted time-step limit (as the scene key "
                 "allow_unstable_dt), e.g. to map where it blows up");
@@ -83,6 +87,11 @@ int main(int argc, char** argv) {
       return hf::run_command(ro);
     }
     if (!resume_dir.empty()) {
+      if (!ro.preset.empty()) {
+        std::cerr << "error: --preset goes with a scene file or --branch; a resumed run keeps its "
+                     "own (use --branch to change it)\n";
+        return 2;
+      }
       if (!ro.scene.empty() || !ro.out_dir.empty()) {
         std::cerr << "error: --resume DIR takes no scene file and no --out (the run directory "
                      "holds its scene)\n";

@@ -145,7 +145,20 @@ class Runner {
                           "it with 'hopperflow run --resume " +
                           dir_.string() + "' or choose another --out");
     }
+    if (spec_.hopper && spec_.hopper->reinsertion.empty())
+      // A run directory's scene.toml without the key comes from before it existed, when grains
+      // went back on top; a new scene gets the paper's procedure.
+      spec_.hopper->reinsertion = o_.resume || branch() ? "top" : "surface";
     if (o_.until > 0) spec_.duration = o_.until;
+    if (!o_.preset.empty() && !o_.resume) {
+      const bool fast = o_.preset == "fast";
+      spec_.preset = o_.preset;
+      spec_.engine.dt = fast ? kFastPresetDt : kPaperPresetDt;
+      spec_.engine.integrator = fast ? Integrator::kImplicitDamping : Integrator::kGear;
+    }
+    if (branch() && o_.dt > 0) spec_.engine.dt = o_.dt;  // a branch's own --dt wins
+    if (branch() && !o_.integrator.empty())
+      spec_.engine.integrator = integrator_from_name(o_.integrator);
     if (o_.allow_unstable_dt) spec_.allow_unstable_dt = true;
     if (o_.threads > 0) spec_.threads = o_.threads;
     e_.profile.on = o_.profile;

@@ -21,6 +21,9 @@ struct RunOptions {
   double dt = 0;
   std::string integrator;
   bool allow_unstable_dt = false;  // as the scene key: run beyond the predicted dt limit
+  // "paper" or "fast" (config.hpp): sets the preset, its dt and integrator over the scene's
+  // (a fresh run or a branch; --dt and --integrator of a branch apply after it). "" = the scene's.
+  std::string preset;
 };
 
 // Returns the process exit code: 0 done, 2 bad input, 3 numerical blow-up, 4 clog (stopped),

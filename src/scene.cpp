@@ -202,21 +202,54 @@ std::int64_t HopperController::next_event_step(std::int64_t step) const {
   return step + period_steps_ - (step - opening_step_) % period_steps_;
 }
 
-// Every grain more than one diameter below the orifice goes back on top of the material, at a
-// random spot that overlaps nothing, at rest, with no contact history.
+// Every grain more than one diameter below the orifice goes back to the material (on its local
+// surface, or above its highest grain: HopperSpec::reinsertion), at rest, with no contact
+// history.
 int HopperController::reinsert(Engine& e) {
   ParticleArrays& P = e.particles;
   const std::size_t n = P.size();
-  const double rmax = h_.radius * (1 + h_.radius_spread);
-  std::vector<std::size_t> out;
+  std::vector<std::size_t> out, solid;
   double z_surf = z_o_;
   for (std::size_t k = 0; k < n; ++k) {
-    if (P.pos[k].z < z_o_ - 2 * h_.radius)
+    if (P.pos[k].z < z_o_ - 2 * h_.radius) {
       out.push_back(k);
-    else
+    } else {
       z_surf = std::max(z_surf, P.pos[k].z);
+      solid.push_back(k);
+    }
   }
   if (out.empty()) return 0;
+  if (h_.reinsertion == "top")
+    place_on_top(e, out, z_surf);
+  else
+    place_on_surface(e, out, std::move(solid), z_surf);
+  for (std::size_t k : out) {
+    P.vel[k] = P.omega[k] = P.jerk[k] = P.snap[k] = Vec3{};
+    P.alpha[k] = P.ajerk[k] = P.asnap[k] = Vec3{};
+    P.acc[k] = e.settings.gravity;
+  }
+  // Histories of moved grains end here: their contacts no longer exist.
+  std::vector<std::uint8_t> moved(n, 0);
+  for (std::size_t k : out) moved[k] = 1;
+  e.forget_grains(moved);
+  return static_cast<int>(out.size());
+}
+
+namespace {
+[[noreturn]] void no_place(double t, std::uint32_t id, double z_top) {
+  std::ostringstream m;
+  m << "reinsertion at t = " << t << " s: no free place for grain " << id
+    << " on top of the material below the hopper top (z = " << z_top
+    << " m); raise hopper.height or lower hopper.grains";
+  throw GeometryError(m.str());
+}
+}  // namespace
+
+// "top": at a random spot of a band above the highest grain that overlaps nothing.
+void HopperController::place_on_top(Engine& e, const std::vector<std::size_t>& out, double z_surf) {
+  ParticleArrays& P = e.particles;
+  const std::size_t n = P.size();
+  const double rmax = h_.radius * (1 + h_.radius_spread);
   // Grains near the top are the only ones a new grain could touch.
   std::vector<std::size_t> near;
   for (std::size_t k = 0; k < n; ++k)
@@ -251,22 +284,45 @@ int HopperController::reinsert(Engine& e) {
       near.push_back(k);
       placed = true;
     }
-    if (!placed) {
-      std::ostringstream m;
-      m << "reinsertion at t = " << e.time() << " s: no free place for grain " << P.id[k]
-        << " on top of the material below the hopper top (z = " << z_top_
-        << " m); raise hopper.height or lower hopper.grains";
-      throw GeometryError(m.str());
-    }
-    P.vel[k] = P.omega[k] = P.jerk[k] = P.snap[k] = Vec3{};
-    P.alpha[k] = P.ajerk[k] = P.asnap[k] = Vec3{};
-    P.acc[k] = e.settings.gravity;
+    if (!placed) no_place(e.time(), P.id[k], z_top_);
   }
-  // Histories of moved grains end here: their contacts no longer exist.
-  std::vector<std::uint8_t> moved(n, 0);
-  for (std::size_t k : out) moved[k] = 1;
-  e.forget_grains(moved);
-  return static_cast<int>(out.size());
+}
+
+// "surface": a random point (x, y), uniform over the cross-section at the height of the highest
+// grain, dropped vertically onto the material: the grain is placed at the height where it first
+// touches a grain below (just clear of it, 1e-6 r), and the point is drawn again when the drop
+// would meet the wall first or leave the hopper's top. Each placed grain is material for the
+// next.
+void HopperController::place_on_surface(Engine& e, const std::vector<std::size_t>& out,
+                                        std::vector<std::size_t> solid, double z_surf) {
+  ParticleArrays& P = e.particles;
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  const double ta = std::tan(h_.alpha_deg * kDeg);
+  for (std::size_t k : out) {
+    const double r = P.radius[k];
+    const double rc = z_surf / ta - r;  // the cone's radius at z_surf, less the grain's
+    bool placed = false;
+    for (int attempt = 0; attempt < 20000 && !placed && rc > 0; ++attempt) {
+      const double rr = rc * std::sqrt(u(rng_)), th = 2 * M_PI * u(rng_);
+      const double x = rr * std::cos(th), y = rr * std::sin(th);
+      double z = -1.0;  // m; the landing height of the centre, < 0: nothing below
+      for (std::size_t m : solid) {
+        const double dx = P.pos[m].x - x, dy = P.pos[m].y - y, s = P.radius[m] + r;
+        const double h2 = s * s - (dx * dx + dy * dy);
+        if (h2 > 0) z = std::max(z, P.pos[m].z + std::sqrt(h2));
+      }
+      if (z < 0) continue;  // nothing below this point (a hole down to the orifice)
+      z += 1e-6 * r;
+      if (z > z_top_ - r) continue;
+      if (rr >= z / ta) continue;  // below the cone's wall at this radius: it meets the wall first
+      const Vec3 pos{x, y, z};
+      if (e.walls.gap(cone_wall_, pos).d < r) continue;  // the wall is met before the material
+      P.pos[k] = pos;
+      solid.push_back(k);
+      placed = true;
+    }
+    if (!placed) no_place(e.time(), P.id[k], z_top_);
+  }
 }
 
 HopperController::State HopperController::state() const {

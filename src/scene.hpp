@@ -59,6 +59,10 @@ class HopperController {
 
  private:
   int reinsert(Engine& e);
+  // The two placements (HopperSpec::reinsertion) of the grains `out`; `solid`: every other grain.
+  void place_on_top(Engine& e, const std::vector<std::size_t>& out, double z_surf);
+  void place_on_surface(Engine& e, const std::vector<std::size_t>& out,
+                        std::vector<std::size_t> solid, double z_surf);
   HopperSpec h_;
   double dt_, z_o_, z_top_;
   int plug_wall_, cone_wall_;

@@ -478,15 +478,34 @@ void expect_ids_intact(const hf::ParticleArrays& P, std::size_t n) {
 
 // Hopper scene for the teleport tests: opened after the first step, a reinsertion check after
 // every step, so the test can move grains below the orifice and see them put back at once.
-std::string every_step_scene(double angle, const std::string& height, int grains, int seed = 3) {
+std::string every_step_scene(double angle, const std::string& height, int grains, int seed = 3,
+                             const std::string& reinsertion = "surface") {
   std::ostringstream o;
   o << "[scene]\nseed = " << seed << "\ndt = 2e-6\nduration = 1\nthreads = 1\n"
     << "[[material]]\nname = \"paper\"\n"
     << "[hopper]\nangle = " << angle << "\norifice = \"8R\"\nheight = " << height
     << "\ngrains = " << grains << "\nradius = 0.005\nradius_spread = 0.05\n"
     << "lattice_spacing = \"2.4R\"\nopening_time = 2e-6\nreinsertion_interval = 2e-6\n"
-    << "clog_time = 1\non_clog = \"continue\"\n";
+    << "clog_time = 1\non_clog = \"continue\"\nreinsertion = \"" << reinsertion << "\"\n";
   return o.str();
+}
+
+// "surface" reinsertion: every reinserted grain rests on a grain below it (touching to within
+// the placement's clearance of 1e-6 r, so 2e-6 r here), the drop's first contact.
+void expect_resting_on_material(const hf::Engine& e, const std::vector<std::uint32_t>& ids) {
+  const hf::ParticleArrays& P = e.particles;
+  const auto idx = P.index_of_ids();
+  for (auto id : ids) {
+    const std::size_t k = idx[id];
+    const double r = P.radius[k];
+    double best = 1e9;  // smallest gap to a grain whose centre is lower
+    for (std::size_t m = 0; m < P.size(); ++m)
+      if (m != k && P.pos[m].z < P.pos[k].z)
+        best = std::min(best, hf::norm(P.pos[m] - P.pos[k]) - P.radius[m] - r);
+    EXPECT_GE(best, 0.0) << "grain " << id;
+    EXPECT_LE(best, 2e-6 * r) << "grain " << id << " does not rest on the material: nearest "
+                              << best << " m below";
+  }
 }
 
 // Moves the `count` lowest grains (so the top of the material stays where it is) far below the
@@ -1112,9 +1131,17 @@ TEST(HopperReinsertion, EveryEventMatchesGrainsThatLeftAndPlacesThemCleanly) {
       std::vector<std::uint8_t> moved(e.particles.size(), 0);
       for (auto id : pending) moved[idx[id]] = 1;
       const hf::NeighborList& nl = e.neighbors;
+      // A grain dropped onto moving material may touch it within the step: its spring is then
+      // one step old, at most dt times the contact point's relative speed.
+      const hf::ParticleArrays& P = e.particles;
       for (std::size_t p = 0; p < nl.pairs.size(); ++p)
         if (moved[nl.pairs[p].i] || moved[nl.pairs[p].j]) {
-          EXPECT_LT(hf::norm(nl.zeta[p]), 1e-9) << "a reinserted grain has an old pair spring";
+          const std::size_t i = nl.pairs[p].i, j = nl.pairs[p].j;
+          const double v =
+              hf::norm(P.vel[j] - P.vel[i]) +
+              (P.radius[i] + P.radius[j]) * (hf::norm(P.omega[i]) + hf::norm(P.omega[j]));
+          EXPECT_LE(hf::norm(nl.zeta[p]), e.settings.dt * v * 1.01 + 1e-15)
+              << "a reinserted grain has an old pair spring";
         }
       const hf::WallContacts& W = e.wall_contacts;
       for (std::size_t c = 0; c < W.size(); ++c)
@@ -1154,10 +1181,10 @@ TEST(HopperReinsertion, EveryEventMatchesGrainsThatLeftAndPlacesThemCleanly) {
   EXPECT_EQ(events, static_cast<int>((kHopperSteps - 1000) / 2000));
 }
 
-TEST(HopperReinsertion, ShallowConeKeepsReinsertedGrainsOffTheWall) {
-  // At 30 degrees the wall leans far over: a spot 1.5 radii from it horizontally is only 0.75
-  // radii from it along the normal.
-  auto b = build(every_step_scene(30, "0.08", 120));
+TEST(HopperReinsertion, SurfaceModeDropsEachGrainOntoTheMaterialBelowIt) {
+  // A settled bed is not needed: the lattice's top layer is the material. Every grain lands on a
+  // grain below it and overlaps nothing (expect_cleanly_reinserted).
+  auto b = build(every_step_scene(60, "0.16", 300));
   hf::Engine& e = b->e;
   const double z_o = b->hc->z_orifice();
   hf::HopperController::Event ev;
@@ -1165,13 +1192,55 @@ TEST(HopperReinsertion, ShallowConeKeepsReinsertedGrainsOffTheWall) {
   ASSERT_TRUE(b->hc->after_step(e, ev) && ev.opened_now);
   for (int round = 0; round < 4; ++round) {
     e.step();
-    const auto ids = drop_below_orifice(e, z_o, 40);
+    const auto ids = drop_below_orifice(e, z_o, 30);
     ASSERT_TRUE(b->hc->after_step(e, ev));
-    ASSERT_EQ(ev.reinserted, 40);
+    ASSERT_EQ(ev.reinserted, 30);
     SCOPED_TRACE("round " + std::to_string(round));
     expect_cleanly_reinserted(e, ids, z_o);
-    expect_ids_intact(e.particles, 120);
+    expect_resting_on_material(e, ids);
+    expect_ids_intact(e.particles, 300);
     if (testing::Test::HasFailure()) return;
+  }
+}
+
+TEST(HopperReinsertion, TopModePlacesAboveTheHighestGrain) {
+  auto b = build(every_step_scene(60, "0.16", 300, 3, "top"));
+  hf::Engine& e = b->e;
+  const double z_o = b->hc->z_orifice();
+  hf::HopperController::Event ev;
+  e.step();
+  ASSERT_TRUE(b->hc->after_step(e, ev) && ev.opened_now);
+  e.step();
+  const auto ids = drop_below_orifice(e, z_o, 30);
+  double z_top_grain = 0;
+  for (const Vec3& x : e.particles.pos) z_top_grain = std::max(z_top_grain, x.z);
+  ASSERT_TRUE(b->hc->after_step(e, ev));
+  expect_cleanly_reinserted(e, ids, z_o);
+  const auto idx = e.particles.index_of_ids();
+  for (auto id : ids) EXPECT_GE(e.particles.pos[idx[id]].z, z_top_grain) << "grain " << id;
+}
+
+TEST(HopperReinsertion, ShallowConeKeepsReinsertedGrainsOffTheWall) {
+  // At 30 degrees the wall leans far over: a spot 1.5 radii from it horizontally is only 0.75
+  // radii from it along the normal.
+  for (const char* mode : {"surface", "top"}) {
+    SCOPED_TRACE(mode);
+    auto b = build(every_step_scene(30, "0.08", 120, 3, mode));
+    hf::Engine& e = b->e;
+    const double z_o = b->hc->z_orifice();
+    hf::HopperController::Event ev;
+    e.step();
+    ASSERT_TRUE(b->hc->after_step(e, ev) && ev.opened_now);
+    for (int round = 0; round < 4; ++round) {
+      e.step();
+      const auto ids = drop_below_orifice(e, z_o, 40);
+      ASSERT_TRUE(b->hc->after_step(e, ev));
+      ASSERT_EQ(ev.reinserted, 40);
+      SCOPED_TRACE("round " + std::to_string(round));
+      expect_cleanly_reinserted(e, ids, z_o);
+      expect_ids_intact(e.particles, 120);
+      if (testing::Test::HasFailure()) return;
+    }
   }
 }
 
@@ -1202,7 +1271,8 @@ TEST(HopperReinsertion, UsesTheRoomLeftJustBelowTheTop) {
   std::ostringstream h;
   h.precision(17);
   h << height;
-  auto b = build(every_step_scene(60, h.str(), static_cast<int>(grains)));
+  // "top" places in a band above the highest grain; "surface" drops onto the layer (below).
+  auto b = build(every_step_scene(60, h.str(), static_cast<int>(grains), 3, "top"));
   hf::Engine& e = b->e;
   const double z_o = b->hc->z_orifice();
   hf::HopperController::Event ev;
