@@ -315,6 +315,12 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     o.checkpoint_wall_interval =
         r.non_negative("checkpoint_wall_interval", o.checkpoint_wall_interval, "s wall clock");
     o.progress_interval = r.positive("progress_interval", o.progress_interval, "s wall clock");
+    o.snapshot_single = r.choice("snapshot_precision", "double", {"double", "single"}) == "single";
+    const std::int64_t level = r.integer("snapshot_compression", o.snapshot_compression);
+    if (level < 0 || level > 9)
+      r.fail("snapshot_compression", r.get("snapshot_compression"),
+             "must be a deflate level 0-9 (0 = none)");
+    o.snapshot_compression = static_cast<int>(level);
     for (const char* k : {"snapshot_interval", "diagnostics_interval"})
       if (r.number(k, 1) < s.engine.dt) r.fail(k, r.get(k), "must be at least one time step dt");
     r.finish();
@@ -508,7 +514,9 @@ std::string scene_to_toml(const SceneSpec& s) {
     << "\nvtk_interval = " << fmt(out.vtk_interval)
     << "\ncheckpoint_interval = " << fmt(out.checkpoint_interval)
     << "\ncheckpoint_wall_interval = " << fmt(out.checkpoint_wall_interval)
-    << "\nprogress_interval = " << fmt(out.progress_interval) << "\n\n";
+    << "\nprogress_interval = " << fmt(out.progress_interval) << "\nsnapshot_precision = \""
+    << (out.snapshot_single ? "single" : "double")
+    << "\"\nsnapshot_compression = " << out.snapshot_compression << "\n\n";
   for (const MaterialSpec& m : s.materials)
     o << "[[material]]\nname = \"" << m.name << "\"\nE = " << fmt(m.E)
       << "\ndensity = " << fmt(m.density) << "\nmu_s = " << fmt(m.mu_s)

@@ -103,6 +103,8 @@ struct OutputSpec {
   double checkpoint_interval = 0.1;       // s simulated, 0 = none on simulated time
   double checkpoint_wall_interval = 600;  // s wall clock, 0 = none on wall time
   double progress_interval = 10;          // s wall clock between log lines when not on a terminal
+  bool snapshot_single = false;           // snapshot_precision = "single": float32 in the files
+  int snapshot_compression = 4;           // deflate level of the snapshots, 0-9
 };
 
 // The "fast" preset's step (s): the largest tested step of implicit_damping whose hopper

@@ -21,10 +21,28 @@ Handle open_file(const std::string& path) {
 
 void write_array(hid_t file, const std::string& name, hid_t type, const void* data,
                  std::uint64_t rows, std::uint64_t cols) {
+  write_array(file, name, type, data, rows, cols, StorageOptions{});
+}
+
+void write_array(hid_t file, const std::string& name, hid_t type, const void* data,
+                 std::uint64_t rows, std::uint64_t cols, const StorageOptions& how) {
   hsize_t dims[2] = {rows, cols};
-  Handle space(H5Screate_simple(cols > 1 ? 2 : 1, dims, nullptr), H5Sclose, "make dataspace");
-  Handle set(H5Dcreate2(file, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT),
-             H5Dclose, "create dataset " + name);
+  const int rank = cols > 1 ? 2 : 1;
+  Handle space(H5Screate_simple(rank, dims, nullptr), H5Sclose, "make dataspace");
+  Handle dcpl(H5Pcreate(H5P_DATASET_CREATE), H5Pclose, "make dataset properties");
+  // An empty dataset cannot be chunked; it has nothing to compress or check either.
+  if (rows > 0 && (how.deflate > 0 || how.shuffle || how.fletcher32)) {
+    if (H5Pset_chunk(dcpl, rank, dims) < 0) throw IoError("HDF5: cannot chunk dataset " + name);
+    if (how.fletcher32 && H5Pset_fletcher32(dcpl) < 0)
+      throw IoError("HDF5: no Fletcher32 filter for dataset " + name);
+    if (how.shuffle && H5Pset_shuffle(dcpl) < 0)
+      throw IoError("HDF5: no shuffle filter for dataset " + name);
+    if (how.deflate > 0 && H5Pset_deflate(dcpl, static_cast<unsigned>(how.deflate)) < 0)
+      throw IoError("HDF5: no deflate filter for dataset " + name);
+  }
+  const hid_t ftype = how.file_type >= 0 ? how.file_type : type;
+  Handle set(H5Dcreate2(file, name.c_str(), ftype, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
+             "create dataset " + name);
   if (rows > 0 && H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
     throw IoError("HDF5: cannot write dataset " + name);
 }

@@ -33,6 +33,18 @@ Handle open_file(const std::string& path);
 
 void write_array(hid_t file, const std::string& name, hid_t type, const void* data,
                  std::uint64_t rows, std::uint64_t cols);
+// How a dataset is stored: its type in the file (-1: the memory type; HDF5 converts, e.g.
+// doubles stored as IEEE float32), and for a chunked dataset (one chunk of all rows) the shuffle
+// and deflate filters (deflate 1-9; 0 = none) and the Fletcher32 checksum, which every read
+// verifies (a damaged chunk fails to read instead of giving wrong numbers).
+struct StorageOptions {
+  hid_t file_type = -1;
+  int deflate = 0;
+  bool shuffle = false;
+  bool fletcher32 = false;
+};
+void write_array(hid_t file, const std::string& name, hid_t type, const void* data,
+                 std::uint64_t rows, std::uint64_t cols, const StorageOptions& how);
 // Returns rows; cols must match. Reads into `out` (resized by the caller via rows_of()).
 std::uint64_t rows_of(hid_t file, const std::string& name, std::uint64_t cols);
 void read_array(hid_t file, const std::string& name, hid_t type, void* out);

@@ -311,7 +311,8 @@ class Runner {
     if (snapshot || vtk) {
       const Snapshot s = snapshot_of(e_.particles, e_.time(), e_.step_count);
       if (snapshot)
-        write_snapshot((dir_ / "snapshots" / snapshot_name(c_.next_snapshot++)).string(), s);
+        write_snapshot((dir_ / "snapshots" / snapshot_name(c_.next_snapshot++)).string(), s,
+                       {spec_.output.snapshot_single, spec_.output.snapshot_compression});
       if (vtk) {
         char name[40];
         std::snprintf(name, sizeof name, "grains_%06lld.vtk",

@@ -7,6 +7,10 @@
 //     id (uint32, N), radius (float64, N, m),
 //     position (float64, N x 3, m), velocity (float64, N x 3, m/s),
 //     angular_velocity (float64, N x 3, rad/s)
+//   each one chunk with the shuffle and deflate filters (SnapshotStorage) and a Fletcher32
+//   checksum that every read verifies; with precision "single" radius, position, velocity and
+//   angular_velocity are float32 in the file (read back as doubles). Files of earlier versions
+//   (contiguous, no filters) read the same.
 #pragma once
 
 #include <cstdint>
@@ -35,8 +39,14 @@ struct Snapshot {
 // The grains of P as a snapshot with rows sorted by id.
 Snapshot snapshot_of(const ParticleArrays& P, double time, std::int64_t step);
 
+// How snapshots are stored ([output] snapshot_precision, snapshot_compression).
+struct SnapshotStorage {
+  bool single = false;  // float32 for the real-valued datasets
+  int deflate = 4;      // deflate level 0-9 (0: no compression; the checksum stays)
+};
+
 // Writes `path` atomically (path + ".tmp", fsync, rename). Throws IoError.
-void write_snapshot(const std::string& path, const Snapshot& s);
+void write_snapshot(const std::string& path, const Snapshot& s, const SnapshotStorage& how = {});
 
 // Reads a snapshot file. Throws IoError naming the file and what is wrong.
 Snapshot read_snapshot(const std::string& path);

@@ -1000,6 +1000,71 @@ TEST(RunCrash, Kill9AtRandomMomentsLeavesReadableFilesAndResumes) {
 // =============================================================================================
 // Export
 
+TEST(SnapshotStorage, CompressedChecksummedAndSinglePrecisionRoundTrip) {
+  // 2000 grains of a flowing-like state: positions in a 0.1 m box, speeds ~1 m/s.
+  hf::Snapshot s;
+  s.time = 1.25;
+  s.step = 125000;
+  std::mt19937_64 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (std::uint32_t k = 0; k < 2000; ++k) {
+    s.id.push_back(k);
+    s.radius.push_back(0.005 * (1 + 0.05 * u(rng)));
+    s.position.push_back({0.1 * u(rng), 0.1 * u(rng), 0.2 + 0.1 * u(rng)});
+    s.velocity.push_back({u(rng), u(rng), u(rng)});
+    s.angular_velocity.push_back({100 * u(rng), 100 * u(rng), 100 * u(rng)});
+  }
+  const fs::path dir = fresh("snapshot_storage");
+  fs::create_directories(dir);
+  const std::string plain = (dir / "plain.h5").string(), packed = (dir / "packed.h5").string(),
+                    single = (dir / "single.h5").string();
+  hf::write_snapshot(plain, s, {false, 0});
+  hf::write_snapshot(packed, s, {false, 9});
+  hf::write_snapshot(single, s, {true, 4});
+  // Double precision, compressed or not: the same bits back.
+  for (const std::string& f : {plain, packed}) {
+    const hf::Snapshot r = hf::read_snapshot(f);
+    ASSERT_EQ(r.size(), s.size()) << f;
+    EXPECT_EQ(first_diff(r.position, s.position), s.size()) << f;
+    EXPECT_EQ(first_diff(r.velocity, s.velocity), s.size()) << f;
+    EXPECT_EQ(first_diff(r.angular_velocity, s.angular_velocity), s.size()) << f;
+    EXPECT_EQ(first_diff(r.radius, s.radius), s.size()) << f;
+  }
+  // Single: every value the nearest float.
+  const hf::Snapshot r = hf::read_snapshot(single);
+  for (std::size_t k = 0; k < s.size(); ++k) {
+    EXPECT_EQ(r.position[k].x, static_cast<double>(static_cast<float>(s.position[k].x)));
+    EXPECT_EQ(r.velocity[k].z, static_cast<double>(static_cast<float>(s.velocity[k].z)));
+    EXPECT_EQ(r.radius[k], static_cast<double>(static_cast<float>(s.radius[k])));
+  }
+  // Sizes: the ids and the shuffled exponents compress; float32 halves the rest. (Random
+  // mantissas are the worst case; a snapshot of the paper's hopper in discharge, 20000 grains,
+  // measured 1.41 MB at level 4 against 1.68 MB plain, 0.84.)
+  const double plain_b = static_cast<double>(fs::file_size(plain));
+  EXPECT_LT(fs::file_size(packed), 0.95 * plain_b);
+  EXPECT_LT(fs::file_size(single), 0.55 * plain_b);
+  // A damaged byte inside the data is detected by the checksum (or the decompression), never
+  // read as numbers: flip bytes at many offsets past the file's metadata.
+  std::string bytes = slurp(packed);
+  int detected = 0, tried = 0;
+  for (std::size_t off = bytes.size() / 4; off < bytes.size() - 64; off += bytes.size() / 41) {
+    std::string bad = bytes;
+    bad[off] = static_cast<char>(bad[off] ^ 0x5a);
+    const std::string f = (dir / "bad.h5").string();
+    std::ofstream(f, std::ios::binary) << bad;
+    ++tried;
+    try {
+      const hf::Snapshot b = hf::read_snapshot(f);
+      // Read without error: then it must be the original (the flip hit unused padding).
+      EXPECT_EQ(first_diff(b.position, s.position), s.size()) << "silently wrong at " << off;
+      EXPECT_EQ(first_diff(b.velocity, s.velocity), s.size()) << "silently wrong at " << off;
+    } catch (const hf::IoError&) {
+      ++detected;
+    }
+  }
+  EXPECT_GT(detected, tried / 2) << detected << " of " << tried;
+}
+
 TEST(RunExport, CsvHasHeaderAndEveryGrainOfEverySnapshotWithEqualValues) {
   const fs::path& a = straight_run();
   const fs::path csv = base_dir() / "export.csv";
