@@ -16,18 +16,26 @@ preset: paper
 t_end: 5.5     # s, simulated time to reach; the orifice opens at 0.5 s: 5 s of discharge
 t_start: 1.0   # s, start of the steady window for the analysis (it ends at t_end)
 
-# OpenMP threads per run. With `snakemake --cores 2` two 1-thread runs go side by side, a
-# 2-thread run goes alone. (measured: see workflow/README.md)
-threads: 1
+# OpenMP threads per run. With `snakemake --cores 2` a 2-thread run goes alone, two 1-thread
+# runs would go side by side. 2 is faster here: measured on this 2-core machine (workflow/README.md)
+# with two 20000-grain runs from the a60_D8R steady state, one after the other with 2 threads
+# against side by side with 1 thread each, interleaved rounds under the timing lock:
+#   Gear 1e-6 (paper):            22.7 (22.2-23.3) against 19.3 (17.6-19.9) M particle-steps/s
+#   implicit_damping 1e-5 (fast): 12.3 (11.9-13.9) against  9.4 (8.3-10.7) M particle-steps/s
+# (sums over the pair; medians and ranges of 4-5 rounds). A 2-thread Gear run makes 2.4 times
+# the particle-steps/s of a 1-thread run alone (24.0 against 9.9 M). Caveat: a 2-thread run slows down far more than two
+# 1-thread runs when a process outside the study takes a core (7.6 against 9-16 M seen once);
+# on a busy machine give `--config threads=1`.
+threads: 2
 
-mem_mb: 2000          # per run job (Slurm --mem, and a limit for snakemake --resources mem_mb=...)
+mem_mb: 1000          # per run job (Slurm --mem; snakemake --resources mem_mb=N limits the sum);
+                      # a 20000-grain run peaks at 41-49 MB resident
 runtime: 2880         # minutes per run job on Slurm (a job stopped by its time limit checkpoints
                       # on SIGTERM and the next snakemake call resumes it)
-analyze_mem_mb: 4000  # per analyze/compare job
+analyze_mem_mb: 2000  # per analyze/compare job (analyze streams the snapshots: 19 MB for 100
+                      # snapshots of 20000 grains; the figures run matplotlib)
 analyze_runtime: 120  # minutes per analyze/compare job
 
-# extra `hopperflow analyze` options, one string per word, e.g. ["--quantity", "radial"];
-# docs/analysis.md lists them. A case may set its own.
 analyze_options: []
 
 # Each case: name, scene; optional preset, t_end, t_start, threads, mem_mb, runtime,
