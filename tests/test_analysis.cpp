@@ -46,6 +46,7 @@ struct SynthParams {
   double tau = 0.05, eps = 0.05, f_mod = 10;
   unsigned seed = 12345;
   bool hopper = true;
+  double noise = 0;  // m/s: Gaussian velocity fluctuation per Cartesian component (mean zero)
 
   double phi_w() const { return kPi / 2 - alpha_deg * kPi / 180; }
   double z_o() const { return 0.5 * D * std::tan(alpha_deg * kPi / 180); }
@@ -120,6 +121,7 @@ SynthRun make_run(const SynthParams& p, const std::string& dir) {
   write_run_json(dir, p);
   std::mt19937_64 rng(p.seed);
   std::uniform_real_distribution<double> U(0, 1);
+  std::normal_distribution<double> gauss(0, 1);
   const double pw = p.phi_w(), cw = std::cos(pw);
   const int N = p.grains;
   std::vector<double> phi(N), theta(N), u0(N), L(N), lo(N), rad(N);
@@ -171,7 +173,10 @@ SynthRun make_run(const SynthParams& p, const std::string& dir) {
       s.id.push_back(i);
       s.radius.push_back(rad[i]);
       s.position.push_back(rho * e);
-      s.velocity.push_back(v * e);
+      hf::Vec3 vel = v * e;
+      if (p.noise > 0)
+        vel += hf::Vec3{p.noise * gauss(rng), p.noise * gauss(rng), p.noise * gauss(rng)};
+      s.velocity.push_back(vel);
       s.angular_velocity.push_back({});
     }
     hf::write_snapshot((fs::path(dir) / "snapshots" / hf::snapshot_name(k)).string(), s);
@@ -722,6 +727,51 @@ TEST_F(AnalysisSynthetic, CliRunsAnalyzeAndCompare) {
   int lines = 0;
   while (std::getline(in, line)) ++lines;
   EXPECT_EQ(lines, 3);
+}
+
+TEST(AnalysisQuantity, VelocityModulusIgnoresFluctuationsWhereMeanSpeedCountsThem) {
+  // The sink flow with Gaussian velocity noise of 0.1 m/s per component (the flow is
+  // 0.07-0.33 m/s over the fit range): |<v>| (--quantity velocity) must give the noise-free
+  // profiles, the mean speed <|v|> must not. Noise-free reference: the same flow without noise,
+  // analysed as speed (every grain of a bin moves along nearly the same direction, so there
+  // <|v|> = |<v>| to the spread of directions within the centre region, < 0.5 %).
+  SynthParams p;
+  p.t_total = 1.2;
+  auto analyse = [&](double noise, const std::string& quantity, const std::string& name) {
+    SynthParams q = p;
+    q.noise = noise;
+    const SynthRun run = make_run(q, temp_dir(name));
+    AnalyzeOptions o;
+    o.dir = run.dir;
+    o.plots = false;
+    o.quantity = quantity;
+    o.t_start = 0.6;
+    std::ostringstream sink;
+    o.log = &sink;
+    const AnalysisResult r = analyze(o);
+    const CsvTable t = read_csv(r.out_dir + "/profiles.csv");
+    fs::remove_all(run.dir);
+    return t;
+  };
+  const CsvTable clean = analyse(0, "speed", "q_clean");
+  const CsvTable vel = analyse(0.1, "velocity", "q_vel");
+  const CsvTable spd = analyse(0.1, "speed", "q_spd");
+  int checked = 0;
+  for (std::size_t k = 0; k < clean.rows.size(); ++k) {
+    const auto& c = clean.rows[k];
+    if (c[clean.col("in_fit_range")] != 1) continue;
+    for (const char* col : {"v_c", "v_w"}) {
+      const double ref = c[clean.col(col)], v = vel.rows[k][vel.col(col)],
+                   ve = vel.rows[k][vel.col(std::string(col) + "_err")],
+                   sp = spd.rows[k][spd.col(col)];
+      // |<v>| within 4 standard errors (noise of 0.1 m/s over a few thousand samples) + 1 %.
+      EXPECT_NEAR(v, ref, 4 * ve + 0.01 * ref) << col << " at rho " << c[clean.col("rho")];
+      // The mean speed counts the noise: at least 10 % high where the flow is slowest.
+      if (ref < 0.15) EXPECT_GT(sp, 1.1 * ref) << col << " at rho " << c[clean.col("rho")];
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 16);
 }
 
 TEST(AnalysisFunnel, LowWallFactorGivesFunnelRegime) {

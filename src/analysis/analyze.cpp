@@ -299,8 +299,9 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   if (files.size() < 3)
     throw AnalysisError("run " + o.dir + " has " + std::to_string(files.size()) +
                         " snapshots in snapshots/; the analysis needs at least 3");
-  if (o.quantity != "speed" && o.quantity != "radial")
-    throw AnalysisError("quantity must be \"speed\" or \"radial\", not \"" + o.quantity + "\"");
+  if (o.quantity != "speed" && o.quantity != "radial" && o.quantity != "velocity")
+    throw AnalysisError("quantity must be \"speed\", \"radial\" or \"velocity\", not \"" +
+                        o.quantity + "\"");
   if (o.min_samples < 1) throw AnalysisError("--min-samples must be at least 1");
   if (o.error_block < 1) throw AnalysisError("--error-block must be at least 1");
 
@@ -494,6 +495,60 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   FieldAccumulator field(grid);
   ProfileAccumulator prof_c(grid.rho_lo, prof_bin, prof_bins),
       prof_w(grid.rho_lo, prof_bin, prof_bins);
+  // Quantity "velocity", the paper's |<v>| (the modulus of the mean velocity of a cell's or a
+  // bin's grains): a first pass over the window finds the mean direction u (spherical
+  // components) of every field cell, profile bin and Mass Flow Index region; each grain then
+  // counts with its velocity along its cell's or bin's u. The mean of that is exactly
+  // <v> . u = |<v>|, and every error and ratio below applies unchanged (to first order, the
+  // delta method's error of the modulus).
+  const bool velocity = o.quantity == "velocity";
+  std::vector<Vec3> dir_cell, dir_c(velocity ? prof_bins : 0), dir_w(velocity ? prof_bins : 0);
+  Vec3 dir_mfi_c{}, dir_mfi_w{};
+  if (velocity) {
+    dir_cell.assign(grid.cells(), Vec3{});
+    try {
+      for_each_snapshot(files, k0, k1, [&](std::size_t, const Snapshot& s) {
+        for (std::size_t i = 0; i < s.size(); ++i) {
+          const Vec3 x = s.position[i];
+          if (x.z < R.z_o) continue;
+          const Spherical sp = to_spherical(x);
+          const Vec3 vs = spherical_components(x, s.velocity[i]);
+          const int c = grid.index(sp.rho, sp.phi, R.phi_slack);
+          if (c >= 0) dir_cell[c] += vs;
+          const double ax = axis_distance(x), wd = wall_distance(sp, R.phi_w);
+          const int b = prof_c.bin_of(sp.rho);
+          if (b >= 0 && ax <= R.center_w) dir_c[b] += vs;
+          if (b >= 0 && wd <= R.wall_w) dir_w[b] += vs;
+          if (sp.rho >= mfi_lo && sp.rho <= mfi_hi) {
+            if (ax <= mfi_cw) dir_mfi_c += vs;
+            if (wd <= mfi_ww) dir_mfi_w += vs;
+          }
+        }
+      });
+    } catch (const IoError& e) {
+      throw AnalysisError(e.what());
+    }
+    auto unit = [](Vec3 v) {
+      const double n = norm(v);
+      return n > 0 ? (1.0 / n) * v : Vec3{};
+    };
+    std::vector<Vec3> block(grid.cells());
+    for (int c = 0; c < grid.cells(); ++c) {
+      Vec3 sum{};
+      for (int di = -1; di <= 1; ++di)
+        for (int dj = -1; dj <= 1; ++dj) {
+          const int a = grid.ir(c) + di, b = grid.ip(c) + dj;
+          if (a >= 0 && a < grid.nr && b >= 0 && b < grid.np) sum += dir_cell[a * grid.np + b];
+        }
+      block[c] = unit(sum);
+    }
+    field.set_block_directions(std::move(block));
+    for (Vec3& u : dir_cell) u = unit(u);
+    for (Vec3& u : dir_c) u = unit(u);
+    for (Vec3& u : dir_w) u = unit(u);
+    dir_mfi_c = unit(dir_mfi_c);
+    dir_mfi_w = unit(dir_mfi_w);
+  }
   RatioAccumulator mfi_c, mfi_w;
   RatioOfMeans mfi_ratio;
   std::vector<RatioOfMeans> lmf_ratio(prof_bins);
@@ -522,14 +577,17 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
         const Spherical sp = to_spherical(x);
         const Vec3 vs = spherical_components(x, s.velocity[i]);
         const double q = radial ? -vs.x : norm(s.velocity[i]);
+        // The grain's q for a cell, bin or region of mean direction u.
+        auto along = [&](const Vec3& u) { return velocity ? dot(vs, u) : q; };
         const int c = grid.index(sp.rho, sp.phi, R.phi_slack);
-        if (c >= 0) field.add(c, q, vs.x, vs.y, vs.z);
+        if (c >= 0) field.add(c, velocity ? along(dir_cell[c]) : q, vs.x, vs.y, vs.z);
         const double ax = axis_distance(x), wd = wall_distance(sp, R.phi_w);
-        if (ax <= R.center_w) prof_c.add(sp.rho, q);
-        if (wd <= R.wall_w) prof_w.add(sp.rho, q);
+        const int b = velocity ? prof_c.bin_of(sp.rho) : -1;
+        if (ax <= R.center_w) prof_c.add(sp.rho, b >= 0 ? along(dir_c[b]) : q);
+        if (wd <= R.wall_w) prof_w.add(sp.rho, b >= 0 ? along(dir_w[b]) : q);
         if (sp.rho >= mfi_lo && sp.rho <= mfi_hi) {
-          if (ax <= mfi_cw) mfi_c.add(q);
-          if (wd <= mfi_ww) mfi_w.add(q);
+          if (ax <= mfi_cw) mfi_c.add(along(dir_mfi_c));
+          if (wd <= mfi_ww) mfi_w.add(along(dir_mfi_w));
         }
         if (sp.rho >= bulk_lo && sp.rho <= bulk_hi) {
           bsum += norm(s.velocity[i]);

@@ -52,9 +52,11 @@ struct AnalyzeOptions {
   // Ketterhagen's Mass Flow Index regions (default: the fit range and the profile widths).
   Length mfi_rho_min, mfi_rho_max, mfi_center_width, mfi_wall_width;
 
-  int min_samples = 20;            // cells/bins with fewer grain samples are marked, not used
-  int error_block = 1;             // snapshots per unit of the between-unit standard error
-  std::string quantity = "speed";  // "speed" = |v|; "radial" = -v_rho (towards the vertex)
+  int min_samples = 20;  // cells/bins with fewer grain samples are marked, not used
+  int error_block = 1;   // snapshots per unit of the between-unit standard error
+  // "speed" = <|v|>; "velocity" = |<v>| (the paper's: the modulus of the mean velocity of a
+  // cell's or bin's grains); "radial" = <-v_rho> (towards the vertex)
+  std::string quantity = "speed";
 
   // Spectra: orifice region = grains with z_o <= z <= z_o + orifice_region_height; bulk region
   // = grains with rho in [bulk_rho_min, bulk_rho_max] (default: middle third of the fit range).

@@ -88,8 +88,9 @@ void register_analysis_commands(CLI::App& app) {
                  "consecutive snapshots per unit of the standard errors (default 1)")
       ->check(CLI::PositiveNumber);
   an->add_option("--quantity", A->o.quantity,
-                 "analysed quantity: speed = |v| (default), radial = -v_rho")
-      ->check(CLI::IsMember({"speed", "radial"}));
+                 "analysed quantity: speed = <|v|>, the mean speed (default); velocity = |<v>|, "
+                 "the modulus of the mean velocity (the paper's); radial = <-v_rho>")
+      ->check(CLI::IsMember({"speed", "velocity", "radial"}));
   length_option(an, "--orifice-region-height", A->orifice_h,
                 "spectra: orifice region z_o .. z_o + this (default 2d)");
   length_option(an, "--bulk-rho-min", A->bulk_min,

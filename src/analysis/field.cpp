@@ -53,6 +53,8 @@ void FieldAccumulator::close_unit() {
         n += cur_n_[k];
         for (int m = 0; m < 3; ++m) v[m] += cur_v_[m][k];
       }
+    if (!block_dir_.empty())
+      s = v[0] * block_dir_[c].x + v[1] * block_dir_[c].y + v[2] * block_dir_[c].z;
     smooth_[c].add(s, n);
     smooth_[c].close_unit();
     for (int m = 0; m < 3; ++m) vsum_[m][c] += v[m];
@@ -70,10 +72,15 @@ double FieldAccumulator::mean_component(int c, int k) const {
 ProfileAccumulator::ProfileAccumulator(double rho_lo, double drho, int bins)
     : rho_lo_(rho_lo), drho_(drho), acc_(std::max(0, bins)) {}
 
+int ProfileAccumulator::bin_of(double rho) const {
+  if (!(rho >= rho_lo_)) return -1;
+  const double x = std::floor((rho - rho_lo_) / drho_);
+  return x < bins() ? static_cast<int>(x) : -1;
+}
+
 void ProfileAccumulator::add(double rho, double q) {
-  if (!(rho >= rho_lo_)) return;
-  const int i = static_cast<int>(std::floor((rho - rho_lo_) / drho_));
-  if (i < bins()) acc_[i].add(q);
+  const int i = bin_of(rho);
+  if (i >= 0) acc_[i].add(q);
 }
 
 void ProfileAccumulator::close_unit() {

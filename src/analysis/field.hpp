@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "analysis/stats.hpp"
+#include "vec3.hpp"
 
 namespace hf::analysis {
 
@@ -36,12 +37,17 @@ class FieldAccumulator {
   const RatioAccumulator& smoothed(int c) const { return smooth_[c]; }
   // Mean velocity components over the 3x3 block (NaN where no samples).
   double mean_component(int c, int k) const;
+  // Quantity "velocity" (|<v>|): the smoothed value of block c is its mean spherical velocity
+  // along u[c], the block's mean direction over the window (a unit vector or 0), which is
+  // exactly |<v>| of the block; without directions it is the mean of the grains' q.
+  void set_block_directions(std::vector<Vec3> u) { block_dir_ = std::move(u); }
 
  private:
   PolarGrid g_;
   std::vector<double> cur_s_, cur_n_, cur_v_[3];
   std::vector<RatioAccumulator> own_, smooth_;
   std::vector<double> vsum_[3], vcount_;
+  std::vector<Vec3> block_dir_;
 };
 
 // Radial profile of q in one region: bins of width drho from rho_lo.
@@ -50,6 +56,8 @@ class ProfileAccumulator {
   ProfileAccumulator(double rho_lo, double drho, int bins);
   void add(double rho, double q);
   void close_unit();
+  // Bin of rho, or -1 outside the profile.
+  int bin_of(double rho) const;
   int bins() const { return static_cast<int>(acc_.size()); }
   double rho_lo(int i) const { return rho_lo_ + i * drho_; }
   double rho_hi(int i) const { return rho_lo_ + (i + 1) * drho_; }
