@@ -23,9 +23,9 @@ t_start: 1.0   # s, start of the steady window for the analysis (it ends at t_en
 #   Gear 1e-6 (paper):            22.7 (22.2-23.3) against 19.3 (17.6-19.9) M particle-steps/s
 #   implicit_damping 1e-5 (fast): 12.3 (11.9-13.9) against  9.4 (8.3-10.7) M particle-steps/s
 # (sums over the pair; medians and ranges of 4-5 rounds). A 2-thread Gear run makes 2.4 times
-# the particle-steps/s of a 1-thread run alone (24.0 against 9.9 M). Caveat: a 2-thread run slows down far more than two
-# 1-thread runs when a process outside the study takes a core (7.6 against 9-16 M seen once);
-# on a busy machine give `--config threads=1`.
+# the particle-steps/s of a 1-thread run alone (24.0 against 9.9 M). Caveat: a 2-thread run
+# slows down far more than two 1-thread runs when a process outside the study takes a core
+# (7.6 against 9-16 M seen once); on a busy machine give `--config threads=1`.
 threads: 2
 
 mem_mb: 1000          # per run job (Slurm --mem; snakemake --resources mem_mb=N limits the sum);

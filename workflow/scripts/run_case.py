@@ -13,8 +13,9 @@
 The engine's exit code is passed on (130 interrupted, 3 blow-up, 2 bad input, 4 clog stop); the
 run directory is never deleted, so the next call resumes it. SIGINT/SIGTERM are forwarded to the
 engine, which writes a checkpoint before it exits. DIR/workflow.json records which scene file
-(and its SHA-256) made the run and every session (command, threads, wall time, exit code); a
-run made from a different scene file is refused rather than continued or reused.
+(and its SHA-256) made the run and every session (command, threads, engine binary SHA-256,
+host, Slurm job, wall time, exit code), DIR/workflow.log keeps this script's messages of every
+session; a run made from a different scene file is refused rather than continued or reused.
 The marker is JSON: case, preset, t_end, simulated time reached, wall time, particle-steps/s.
 """
 import argparse
@@ -37,8 +38,15 @@ def now():
     return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
 
 
+LOG_COPY = None  # RUN_DIR/workflow.log: Snakemake replaces the rule's log at every attempt
+
+
 def log(msg):
-    print(f"[run_case {now()}] {msg}", flush=True)
+    line = f"[run_case {now()}] {msg}"
+    print(line, flush=True)
+    if LOG_COPY is not None and LOG_COPY.parent.is_dir():
+        with open(LOG_COPY, "a") as f:
+            f.write(line + "\n")
 
 
 def sha256(path):
@@ -152,6 +160,8 @@ def main():
 
     run_dir = Path(a.dir)
     name = run_dir.name
+    global LOG_COPY
+    LOG_COPY = run_dir / "workflow.log"
     scene_sha = sha256(a.scene)
     record_path = run_dir / "workflow.json"
     record = read_json(record_path)
@@ -209,6 +219,8 @@ def main():
                       "sessions": []}
         log(f"{mode}: {' '.join(cmd)}")
         session = {"mode": mode, "command": cmd, "threads": a.threads, "until": a.t_end,
+                   "engine_sha256": sha256(a.engine), "host": os.uname().nodename,
+                   "slurm_job_id": os.environ.get("SLURM_JOB_ID"),
                    "started": now(), "wall_seconds": None, "exit_code": None}
         record.setdefault("sessions", []).append(session)
         # recorded before the engine starts, so that even a killed session (SIGKILL, node loss)
@@ -248,6 +260,9 @@ def main():
         "wall_seconds_total": summary.get("wall_seconds_total"),
         "particle_steps_per_second_last_session": summary.get("particle_steps_per_second"),
         "sessions": len(record.get("sessions", [])),
+        # the binary that made each session (a rebuilt engine does not rerun a finished case)
+        "engine_sha256": sorted({x.get("engine_sha256") for x in record.get("sessions", [])
+                                 if x.get("engine_sha256")}),
         "written": now(),
     }
     write_json_atomically(a.marker, marker)
