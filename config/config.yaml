@@ -36,7 +36,11 @@ analyze_mem_mb: 2000  # per analyze/compare job (analyze streams the snapshots: 
                       # snapshots of 20000 grains; the figures run matplotlib)
 analyze_runtime: 120  # minutes per analyze/compare job
 
-analyze_options: []
+# extra `hopperflow analyze` options, one string per word; docs/analysis.md lists them. A case
+# may set its own list instead. The study uses the paper's definition of the fields and profiles,
+# |<v>|, the modulus of the mean velocity of a cell's grains (issue 9), not analyze's default
+# <|v|>, the mean speed, which counts fluctuations as flow.
+analyze_options: ["--quantity", "velocity"]
 
 # Each case: name, scene; optional preset, t_end, t_start, threads, mem_mb, runtime,
 # analyze_options, label (the legend in the compare figures; default "<name> (<preset>)").

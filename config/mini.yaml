@@ -10,14 +10,15 @@ mem_mb: 500
 runtime: 30
 analyze_mem_mb: 1000
 analyze_runtime: 15
-analyze_options: []
+analyze_options: ["--quantity", "velocity"]   # the paper's |<v>|, as in config/config.yaml
 cases:
   - {name: demo_a60, scene: profiles/demo.toml}
   # the 45 deg cone holds the 2000 grains in a shallow pile with a central crater (centre free
   # surface at rho = 0.094 m, orifice rim at 0.035 m): the default fit range (rim + 3d to surface
-  # - 3d) is empty, so this case fits from rim + 1d to 0.09 m (a per-case analyze option)
+  # - 3d) is empty, so this case fits from rim + 1d to 0.09 m (a case's analyze_options replace
+  # the study's list)
   - name: demo_a45
     scene: profiles/mini/demo_a45.toml
-    analyze_options: ["--fit-rho-min", "0.045", "--fit-rho-max", "0.09"]
+    analyze_options: ["--quantity", "velocity", "--fit-rho-min", "0.045", "--fit-rho-max", "0.09"]
 groups:
   demo_alpha: [demo_a45, demo_a60]

@@ -4,7 +4,8 @@
 import re
 import shlex
 
-PY = "/usr/bin/python3"  # Debian's python (matplotlib, numpy); a private python3 on PATH may lack them
+# Debian's python (matplotlib, numpy) by default; a private python3 on PATH may lack them
+PY = str(config.get("python", "/usr/bin/python3"))
 SCRIPTS = Path(workflow.basedir) / "scripts"
 
 

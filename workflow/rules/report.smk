@@ -12,6 +12,7 @@ rule table:
     input:
         markers=[f"results/runs/{r}.done" for r in RUNS],
         summaries=[f"results/runs/{r}/analysis/summary.json" for r in RUNS],
+        script=SCRIPTS / "study_table.py",  # a changed script remakes the table
     output:
         md="results/study_table.md",
         json="results/study_table.json",
@@ -20,15 +21,16 @@ rule table:
     log:
         "results/logs/table.log",
     shell:
-        "{PY} {SCRIPTS}/study_table.py --md {output.md} --json {output.json} {params.runs} > {log} 2>&1"
+        "{PY} {input.script} --md {output.md} --json {output.json} {params.runs} > {log} 2>&1"
 
 
 rule figures:
     input:
-        "results/study_table.json",
+        table="results/study_table.json",
+        script=SCRIPTS / "study_figures.py",
     output:
         "results/figures/study.png",
     log:
         "results/logs/figures.log",
     shell:
-        "{PY} {SCRIPTS}/study_figures.py {input} {output} > {log} 2>&1"
+        "{PY} {input.script} {input.table} {output} > {log} 2>&1"
