@@ -7,11 +7,12 @@
 hopperflow: build/hopperflow   # the engine
 
 # "paper": Gear at 1e-6 s, the paper's scheme and the reference. "fast": implicit_damping at
-# 1e-5 s, within the statistical errors of "paper" on a60_D8R at 4.9x less wall time
-# (docs/trade.md). Cost on this 2-core machine: paper about 914 s of wall time per simulated s
-# at 2 threads (about 1.4 h per case at t_end = 5.5, 22 h for the 16 runs); fast about 185 s
-# per simulated s (17 min per case). Give `--config preset=fast` for the quick study.
-preset: paper
+# 1e-5 s, within the statistical errors of "paper" on a60_D8R (docs/trade.md). Cost on this
+# 2-core machine at 2 threads: paper about 880 s of wall time per simulated s (about 1.4 h per
+# case at t_end = 5.5, 21 h for the 15 cases), fast about 160 s per simulated s (about 15 min
+# per case, 4 h for the 15). This machine does not allow "paper" for every case, so the study
+# runs "fast" and a60_D8R also with "paper" over the same window (issue 9).
+preset: fast
 
 t_end: 5.5     # s, simulated time to reach; the orifice opens at 0.5 s: 5 s of discharge
 t_start: 1.0   # s, start of the steady window for the analysis (it ends at t_end)
@@ -61,11 +62,17 @@ cases:
   - {name: a75_D12R, scene: profiles/paper/a75_D12R.toml}
   - {name: a75_D16R, scene: profiles/paper/a75_D16R.toml}
   - {name: a75_D24R, scene: profiles/paper/a75_D24R.toml}
-  # the presets side by side on the same window (issue 9): a60_D8R also with "fast"
-  - {name: a60_D8R_fast, scene: profiles/paper/a60_D8R.toml, preset: fast}
+  # the presets side by side on the same window (issue 9): a60_D8R also with "paper"
+  - {name: a60_D8R_paper, scene: profiles/paper/a60_D8R.toml, preset: paper,
+     label: "a60_D8R (paper)"}
+  # the reinsertion experiment: the old placement (above the highest grain) against the
+  # paper's (on the local surface), same case, same preset
+  - {name: a60_D8R_reinsert_top, scene: profiles/paper_variants/a60_D8R_reinsert_top.toml,
+     label: "a60_D8R, reinsertion on top (fast)"}
 
 # hopperflow compare over these groups of cases: results/compare/<group>/
 groups:
   alpha60_every_D: [a60_D6R, a60_D8R, a60_D12R, a60_D16R, a60_D24R]
   D8R_every_alpha: [a45_D8R, a60_D8R, a75_D8R]
-  a60_D8R_presets: [a60_D8R, a60_D8R_fast]
+  a60_D8R_presets: [a60_D8R, a60_D8R_paper]
+  a60_D8R_reinsertion: [a60_D8R, a60_D8R_reinsert_top]

@@ -4,7 +4,7 @@
 set -euo pipefail
 pkgs=(build-essential cmake pkg-config libeigen3-dev libfftw3-dev libhdf5-dev
       libtomlplusplus-dev libcli11-dev nlohmann-json3-dev libgtest-dev libgmock-dev
-      libbenchmark-dev libboost-dev python3 python3-numpy python3-matplotlib)
+      libbenchmark-dev libboost-dev python3 python3-numpy python3-matplotlib snakemake)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
