@@ -182,6 +182,11 @@ class Engine {
   void check_health() const { check_health(diagnostics()); }
   void check_health(const Diagnostics& d) const;
 
+  // Whether a contact's tangential spring can exert a force. Without friction (mu_s = mu_d = 0)
+  // the contact always slides with F_t = 0 and the spring is only the sliding rule's
+  // bookkeeping, zeta = -gamma_t v_t / k_t: it stores no energy (counting it made a frictionless
+  // oblique impact look as if its energy rose at its first contact).
+  static bool can_grip(const PairParams& pp) { return pp.mu_s > 0 || pp.mu_d > 0; }
   Diagnostics diagnostics() const;
 
   // Hertz collision time (s) of two typical grains meeting at speed v (m/s).
@@ -421,7 +426,8 @@ inline Diagnostics Engine::diagnostics() const {
     ++d.contacts;
     const PairParams& pp = params.get(P.material[i], P.material[j]);
     d.elastic += HertzNormal<false>::energy(pp, xi, std::sqrt(P.radius[i] * P.radius[j] / rsum));
-    if (p < neighbors.zeta.size()) d.elastic += 0.5 * pp.k_t * norm2(neighbors.zeta[p]);
+    if (p < neighbors.zeta.size() && can_grip(pp))
+      d.elastic += 0.5 * pp.k_t * norm2(neighbors.zeta[p]);
     d.max_overlap = std::max(d.max_overlap, xi);
     d.max_overlap_rel = std::max(d.max_overlap_rel, xi / std::min(P.radius[i], P.radius[j]));
   }
@@ -437,7 +443,7 @@ inline Diagnostics Engine::diagnostics() const {
     ++d.wall_contacts;
     const PairParams& pp = params.get(P.material[k], walls.material(w));
     d.elastic += HertzNormal<false>::energy(pp, xi, std::sqrt(P.radius[k]));
-    d.elastic += 0.5 * pp.k_t * norm2(W.zeta[c]);
+    if (can_grip(pp)) d.elastic += 0.5 * pp.k_t * norm2(W.zeta[c]);
     d.max_overlap = std::max(d.max_overlap, xi);
     d.max_overlap_rel = std::max(d.max_overlap_rel, xi / P.radius[k]);
   }
