@@ -50,7 +50,9 @@ def load_run(adir):
 
 def quantity_label(summary):
     q = summary.get("options", {}).get("quantity", "speed")
-    return "mean speed |v| (m/s)" if q == "speed" else "mean radial inflow -v_rho (m/s)"
+    return {"speed": "mean speed <|v|> (m/s)",
+            "velocity": "modulus of the mean velocity |<v>| (m/s)"}.get(
+                q, "mean radial inflow <-v_rho> (m/s)")
 
 
 def default_label(summary):
