@@ -69,6 +69,12 @@ cases:
   # paper's (on the local surface), same case, same preset
   - {name: a60_D8R_reinsert_top, scene: profiles/paper_variants/a60_D8R_reinsert_top.toml,
      label: "a60_D8R, reinsertion on top (fast)"}
+  # the wall experiments (docs/paper/REPRODUCTION.md): the grain-wall E_eff = E instead of E/2,
+  # and the grain-wall friction halved
+  - {name: a60_D8R_wall_E, scene: profiles/paper_variants/a60_D8R_wall_E.toml,
+     label: "a60_D8R, wall E_eff = E (fast)"}
+  - {name: a60_D8R_wall_mu_half, scene: profiles/paper_variants/a60_D8R_wall_mu_half.toml,
+     label: "a60_D8R, wall friction halved (fast)"}
 
 # hopperflow compare over these groups of cases: results/compare/<group>/
 groups:
@@ -76,3 +82,4 @@ groups:
   D8R_every_alpha: [a45_D8R, a60_D8R, a75_D8R]
   a60_D8R_presets: [a60_D8R, a60_D8R_paper]
   a60_D8R_reinsertion: [a60_D8R, a60_D8R_reinsert_top]
+  a60_D8R_wall: [a60_D8R, a60_D8R_wall_E, a60_D8R_wall_mu_half]

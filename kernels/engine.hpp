@@ -520,8 +520,19 @@ inline Engine::StepLimits Engine::step_limits(double v) const {
   }
   const double m_eff = 0.5 * m, r_eff = 0.5 * rmin;
   double q = 1e300, tc = 1e300, wt = 0;
-  for (int a = 0; a < params.materials(); ++a)
-    for (int b = 0; b < params.materials(); ++b) {
+  // Only the pairs that can touch: a grain material with a grain or a wall material (a stiff
+  // wall material's wall-wall pair never occurs and must not set the step). Without grains yet,
+  // every pair.
+  const int nm = params.materials();
+  std::vector<char> grain_mat(nm, 0), wall_mat(nm, 0);
+  for (const std::uint8_t m : particles.material)
+    if (m < nm) grain_mat[m] = 1;
+  for (int w = 0; w < walls.count(); ++w)
+    if (walls.material(w) >= 0 && walls.material(w) < nm) wall_mat[walls.material(w)] = 1;
+  const bool any_grain = particles.size() > 0;
+  for (int a = 0; a < nm; ++a)
+    for (int b = 0; b < nm; ++b) {
+      if (any_grain && !(grain_mat[a] && (grain_mat[b] || wall_mat[b]))) continue;
       const PairParams& pp = params.get(a, b);
       // The overlap of a loaded contact: 1 % of r in a bed of the paper's grains (E_eff =
       // 5e7 Pa), scaling as Hertz's static overlap, E_eff^(-2/3), for other stiffnesses.

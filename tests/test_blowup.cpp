@@ -175,3 +175,40 @@ normal = [0, 0, 1]
   EXPECT_NE(out.find("safe time step"), std::string::npos) << out;
   fs::remove_all(dir);
 }
+
+// The step limits come from the pairs that can touch: grains of material 0 on a plane of a stiff
+// material 1 (E = 1e12 Pa, so the grain-wall E_eff is about E). The wall-wall pair (E_eff =
+// 5e11 Pa, a Hertz time 14 times shorter) never occurs and must not set the step: the limits
+// equal those of the same scene whose wall-wall pair is soft, and are set by the grain-wall pair
+// (shorter than with a wall of the grains' own material).
+TEST(Stability, StepLimitsIgnorePairsThatCannotTouch) {
+  auto engine = [](double wall_wall_E) {
+    hf::Engine e;
+    e.params = hf::ParamTable(2);
+    const hf::PairParams grain{0.5e8, 0.01, 100, 0.1, 0.8, 0.6};
+    hf::PairParams gw = grain, ww = grain;
+    gw.E_eff = 1.0 / (1.0 / 1e8 + 1.0 / 1e12);
+    ww.E_eff = wall_wall_E;
+    e.params.set(0, 0, grain);
+    e.params.set(0, 1, gw);
+    e.params.set(1, 1, ww);
+    e.settings.dt = 1e-6;
+    e.settings.integrator = hf::Integrator::kImplicitDamping;
+    e.walls.planes.push_back({{0, 0, 0}, {0, 0, 1}, 1, true});
+    e.particles.add(0, {0, 0, 0.01}, {}, {}, 0.005, 8000, 0);
+    e.init();
+    return e.step_limits(3.0);
+  };
+  const hf::Engine::StepLimits stiff = engine(0.5e12), soft = engine(0.5e8);
+  EXPECT_EQ(stiff.limit, soft.limit);
+  EXPECT_EQ(stiff.safe, soft.safe);
+  // Set by the grain-wall pair: E_eff twice the grains' gives a Hertz time 2^(-2/5) as long.
+  hf::Engine same;
+  same.params = hf::ParamTable(1);
+  same.params.set(0, 0, {0.5e8, 0.01, 100, 0.1, 0.8, 0.6});
+  same.settings.dt = 1e-6;
+  same.settings.integrator = hf::Integrator::kImplicitDamping;
+  same.particles.add(0, {0, 0, 0.01}, {}, {}, 0.005, 8000, 0);
+  same.init();
+  EXPECT_NEAR(stiff.limit / same.step_limits(3.0).limit, std::pow(2.0, -0.4), 1e-3);
+}
