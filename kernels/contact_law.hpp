@@ -66,13 +66,16 @@ struct HertzNormal {
   // s = kE rx. c is bounded by 2 A kE sqrt(max(xi, lo, hi)) (an inconsistent fresh cell, such
   // as two grains placed in contact, can have hi - lo -> 0); the secant of the convex G never
   // exceeds A kE sqrt(max(lo, hi)) otherwise.
-  static HF_INLINE double cell_secant(double g, double cap, double lo, double hi, double b,
-                                      bool whole) {
-    const double a = hi > 0.0 ? std::sqrt(hi) : 0.0;
-    const double r =
-        whole ? g * ((a * a + a * b + b * b) / (a + b)) : g * ((a * a * a - b * b * b) / (hi - lo));
+  // The secant over [lo, hi] of G = g x^(3/2) (g = (2/3) A kE), with a = sqrt(hi), b = sqrt(lo)
+  // (0 where lo does not count: lo_in false), capped at 3 g max(a, root_floor).
+  static HF_INLINE double cell_secant(double g, double root_floor, double lo, double hi, double b,
+                                      bool lo_in) {
+    const bool hi_in = hi > 0.0;
+    const double a = hi_in ? std::sqrt(hi) : 0.0;
+    const double r = lo_in && hi_in ? g * ((a * a + a * b + b * b) / (a + b))
+                                    : g * ((a * a * a - b * b * b) / (hi - lo));
     const double rp = r > 0.0 ? r : 0.0;  // also NaN -> 0
-    const double m = a > cap ? a : cap;   // cap holds max(sqrt(xi), sqrt(lo)) here
+    const double m = a > root_floor ? a : root_floor;
     const double lim = (3.0 * g) * m;
     return rp < lim ? rp : lim;
   }
@@ -81,16 +84,15 @@ struct HertzNormal {
     const double g = (2.0 / 3.0) * p.A * kE;
     const double hdt = 0.5 * dt;
     const double lo = xi - hdt * xi_dot;
-    const double b = lo > 0.0 && !fresh ? std::sqrt(lo) : 0.0;
-    const double m0 = rx > b ? rx : b;
+    const bool lo_in = lo > 0.0 && !fresh;  // a fresh contact takes G(lo) = G(0) = 0
+    const double b = lo_in ? std::sqrt(lo) : 0.0;
+    const double root_floor = rx > b ? rx : b;  // max(sqrt(xi), b) for the cap
     const double fel = (kE * rx) * xi;
-    const double hi0 = xi + hdt * xi_dot;
-    const double c1 = cell_secant(g, m0, lo, hi0, b, lo > 0.0 && hi0 > 0.0 && !fresh);
+    const double c1 = cell_secant(g, root_floor, lo, xi + hdt * xi_dot, b, lo_in);
     const double f1 = fel + c1 * xi_dot;
     const double u1 =
         f1 > 0.0 ? xi_dot - (dt * f1 * inv_meff) / (1.0 + hdt * c1 * inv_meff) : xi_dot;
-    const double hi1 = xi + hdt * u1;
-    return cell_secant(g, m0, lo, hi1, b, lo > 0.0 && hi1 > 0.0 && !fresh);
+    return cell_secant(g, root_floor, lo, xi + hdt * u1, b, lo_in);
   }
   // Elastic energy stored in the contact (J): integral of the elastic part.
   static inline double energy(const PairParams& p, double xi, double sqrt_reff) {

@@ -258,17 +258,30 @@ HF_TARGET_AVX512 HF_INLINE Mk<G> mandn(const Mk<G>& a, const Mk<G>& b) {
   return r;
 }
 
+// The lanes whose contact state (one byte per pair from `touching`) is `state`.
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Mk<G> state_is(const std::uint8_t* touching, std::uint8_t state) {
+  Mk<G> r;
+  for (int g = 0; g < G; ++g) {
+    const __m128i st8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(touching + 8 * g));
+    r.m[g] = _mm512_cmpeq_epi64_mask(_mm512_cvtepu8_epi64(st8), _mm512_set1_epi64(state));
+  }
+  return r;
+}
+
 // HertzNormal::cell_secant, lane by lane (the same operations).
 template <int G>
-HF_TARGET_AVX512 HF_INLINE Vd<G> cell_secant(const Vd<G>& g, const Vd<G>& cap, const Vd<G>& lo,
-                                             const Vd<G>& hi, const Vd<G>& b, const Mk<G>& whole) {
+HF_TARGET_AVX512 HF_INLINE Vd<G> cell_secant(const Vd<G>& g, const Vd<G>& root_floor,
+                                             const Vd<G>& lo, const Vd<G>& hi, const Vd<G>& b,
+                                             const Mk<G>& lo_in) {
   const Vd<G> zero = set1<G>(0.0);
-  const Vd<G> a = maskz(cmp<_CMP_GT_OQ>(hi, zero), sqrt(hi));
+  const Mk<G> hi_in = cmp<_CMP_GT_OQ>(hi, zero);
+  const Vd<G> a = maskz(hi_in, sqrt(hi));
   const Vd<G> aa = mul(a, a), bb = mul(b, b);
   const Vd<G> rw = mul(g, div(add(add(aa, mul(a, b)), bb), add(a, b)));
   const Vd<G> rp = mul(g, div(sub(mul(aa, a), mul(bb, b)), sub(hi, lo)));
-  const Vd<G> r = max(blend(whole, rp, rw), zero);
-  return min(r, mul(mul(set1<G>(3.0), g), max(a, cap)));
+  const Vd<G> r = max(blend(mand(lo_in, hi_in), rp, rw), zero);
+  return min(r, mul(mul(set1<G>(3.0), g), max(a, root_floor)));
 }
 
 struct PairConsts {
@@ -332,28 +345,24 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   // the same operations), and F_n = max(0, s xi + c xi_dot).
   Vd<G> cd = zero;
   if constexpr (kJac && kDamped) {
-    Mk<G> fresh;
-    for (int g = 0; g < G; ++g) {
-      const __m128i st8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(touching + 8 * g));
-      fresh.m[g] = _mm512_cmpeq_epi64_mask(_mm512_cvtepu8_epi64(st8), _mm512_set1_epi64(kApart));
-    }
+    const Mk<G> fresh = state_is<G>(touching, kApart);
     const Vd<G> gg = mul(set1<G>((2.0 / 3.0) * k.A), kE);
     const Vd<G> hdt = set1<G>(0.5 * k.dt);
     const Vd<G> lo = sub(xi, mul(hdt, xi_dot));
     const Mk<G> lo_in = mandn(cmp<_CMP_GT_OQ>(lo, zero), fresh);
     const Vd<G> b = maskz(lo_in, sqrt(lo));
-    const Vd<G> m0 = max(rx, b);
+    const Vd<G> root_floor = max(rx, b);
     const Vd<G> fel = mul(s, xi);
     const Vd<G> inv_meff =
         add(load<true, G>(P.inv_mass.data(), pp), load<false, G>(P.inv_mass.data(), pp));
     const Vd<G> hi0 = add(xi, mul(hdt, xi_dot));
-    const Vd<G> c1 = cell_secant(gg, m0, lo, hi0, b, mand(lo_in, cmp<_CMP_GT_OQ>(hi0, zero)));
+    const Vd<G> c1 = cell_secant(gg, root_floor, lo, hi0, b, lo_in);
     const Vd<G> f1 = add(fel, mul(c1, xi_dot));
     const Vd<G> du =
         div(mul(mul(set1<G>(k.dt), f1), inv_meff), add(set1<G>(1.0), mul(mul(hdt, c1), inv_meff)));
     const Vd<G> u1 = blend(cmp<_CMP_GT_OQ>(f1, zero), xi_dot, sub(xi_dot, du));
     const Vd<G> hi1 = add(xi, mul(hdt, u1));
-    cd = cell_secant(gg, m0, lo, hi1, b, mand(lo_in, cmp<_CMP_GT_OQ>(hi1, zero)));
+    cd = cell_secant(gg, root_floor, lo, hi1, b, lo_in);
   }
   const Vd<G> f = kDamped ? (kJac ? add(mul(s, xi), mul(cd, xi_dot))
                                   : mul(s, add(xi, mul(set1<G>(k.A), xi_dot))))
@@ -412,12 +421,7 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
     const Vd<G> f0x = sub(mul(nkt, sx), mul(gt, vtx)), f0y = sub(mul(nkt, sy), mul(gt, vty)),
                 f0z = sub(mul(nkt, sz), mul(gt, vtz));
     const Vd<G> f0_len2 = dot3(f0x, f0y, f0z, f0x, f0y, f0z);
-    Mk<G> was_sliding;
-    for (int g = 0; g < G; ++g) {
-      const __m128i st8 = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(touching + 8 * g));
-      was_sliding.m[g] =
-          _mm512_cmpeq_epi64_mask(_mm512_cvtepu8_epi64(st8), _mm512_set1_epi64(kSliding));
-    }
+    const Mk<G> was_sliding = state_is<G>(touching, kSliding);
     const Vd<G> mud = set1<G>(k.mud);
     const Vd<G> limit = mul(blend(was_sliding, set1<G>(k.mus), mud), fn);
     const Mk<G> stick = cmp<_CMP_LE_OQ>(f0_len2, mul(limit, limit));

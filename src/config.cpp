@@ -273,13 +273,13 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     if (seed < 0) r.fail("seed", r.get("seed"), "must be >= 0");
     s.seed = static_cast<std::uint64_t>(seed);
     s.preset = r.choice("preset", "none", {"none", "paper", "fast"});
-    const bool fast = s.preset == "fast";
     if (s.preset == "none") s.preset.clear();
-    s.engine.dt = r.positive("dt", fast ? kFastPresetDt : kPaperPresetDt, "s");
+    s.engine.dt = r.positive("dt", preset_dt(s.preset), "s");
     if (s.engine.dt > 1e-3) r.fail("dt", r.get("dt"), "must be <= 1e-3 s for any DEM contact");
     s.duration = r.positive("duration", 1.0, "s of simulated time");
-    s.engine.integrator = integrator_from_name(r.choice(
-        "integrator", fast ? "implicit_damping" : "gear", {"gear", "verlet", "implicit_damping"}));
+    s.engine.integrator =
+        integrator_from_name(r.choice("integrator", integrator_name(preset_integrator(s.preset)),
+                                      {"gear", "verlet", "implicit_damping"}));
     s.allow_unstable_dt = r.boolean("allow_unstable_dt", false);
     s.engine.gravity = r.vec("gravity", {0, 0, -10});
     s.engine.skin = r.non_negative("skin", 0, "m; 0 = 0.2 mean radii");

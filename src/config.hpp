@@ -111,6 +111,13 @@ struct OutputSpec {
 // observables stay within the statistical errors of the "paper" preset (docs/trade.md).
 inline constexpr double kFastPresetDt = 1e-5;
 inline constexpr double kPaperPresetDt = 1e-6;  // the paper's step (s), with Gear
+// A preset's ("paper" or "fast") time step (s) and integrator.
+inline double preset_dt(const std::string& preset) {
+  return preset == "fast" ? kFastPresetDt : kPaperPresetDt;
+}
+inline Integrator preset_integrator(const std::string& preset) {
+  return preset == "fast" ? Integrator::kImplicitDamping : Integrator::kGear;
+}
 
 struct SceneSpec {
   std::string source_path;

@@ -127,13 +127,9 @@ class Runner {
             ": no checkpoint.h5 and scene.toml there (was it made by hopperflow run?)");
       spec_ = load_scene((src / "scene.toml").string());
       from_integrator_ = spec_.engine.integrator;
-      if (o_.dt > 0) {
-        if (o_.dt > 1e-3)
-          throw ConfigError("--dt " + std::to_string(o_.dt) +
-                            ": must be <= 1e-3 s for any DEM contact");
-        spec_.engine.dt = o_.dt;
-      }
-      if (!o_.integrator.empty()) spec_.engine.integrator = integrator_from_name(o_.integrator);
+      if (o_.dt > 1e-3)
+        throw ConfigError("--dt " + std::to_string(o_.dt) +
+                          ": must be <= 1e-3 s for any DEM contact");
       if (dir_holds_run(dir_))
         throw ConfigError("--out " + dir_.string() +
                           ": this directory already holds a run; nothing was changed");
@@ -151,14 +147,13 @@ class Runner {
       spec_.hopper->reinsertion = o_.resume || branch() ? "top" : "surface";
     if (o_.until > 0) spec_.duration = o_.until;
     if (!o_.preset.empty() && !o_.resume) {
-      const bool fast = o_.preset == "fast";
       spec_.preset = o_.preset;
-      spec_.engine.dt = fast ? kFastPresetDt : kPaperPresetDt;
-      spec_.engine.integrator = fast ? Integrator::kImplicitDamping : Integrator::kGear;
+      spec_.engine.dt = preset_dt(o_.preset);
+      spec_.engine.integrator = preset_integrator(o_.preset);
     }
-    if (branch() && o_.dt > 0) spec_.engine.dt = o_.dt;  // a branch's own --dt wins
-    if (branch() && !o_.integrator.empty())
-      spec_.engine.integrator = integrator_from_name(o_.integrator);
+    // A branch's own --dt and --integrator (only a branch takes them: main.cpp) win.
+    if (o_.dt > 0) spec_.engine.dt = o_.dt;
+    if (!o_.integrator.empty()) spec_.engine.integrator = integrator_from_name(o_.integrator);
     if (o_.allow_unstable_dt) spec_.allow_unstable_dt = true;
     if (o_.threads > 0) spec_.threads = o_.threads;
     e_.profile.on = o_.profile;

@@ -24,6 +24,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iomanip>
 #include <map>
 #include <memory>
@@ -1246,10 +1247,14 @@ TEST(HopperReinsertion, EveryEventMatchesGrainsThatLeftAndPlacesThemCleanly) {
   EXPECT_EQ(events, static_cast<int>((kHopperSteps - 1000) / 2000));
 }
 
-TEST(HopperReinsertion, SurfaceModeDropsEachGrainOntoTheMaterialBelowIt) {
-  // A settled bed is not needed: the lattice's top layer is the material. Every grain lands on a
-  // grain below it and overlaps nothing (expect_cleanly_reinserted).
-  auto b = build(every_step_scene(60, "0.16", 300));
+namespace {
+// Opens the hopper of `scene` (`grains` in all), then four rounds of: the `count` lowest grains
+// dropped below the orifice, one reinsertion event, the grains checked as cleanly reinserted
+// (and by `also`, if given).
+void reinsertion_rounds(
+    const std::string& scene, std::size_t grains, int count,
+    const std::function<void(const hf::Engine&, const std::vector<std::uint32_t>&)>& also = {}) {
+  auto b = build(scene);
   hf::Engine& e = b->e;
   const double z_o = b->hc->z_orifice();
   hf::HopperController::Event ev;
@@ -1257,15 +1262,22 @@ TEST(HopperReinsertion, SurfaceModeDropsEachGrainOntoTheMaterialBelowIt) {
   ASSERT_TRUE(b->hc->after_step(e, ev) && ev.opened_now);
   for (int round = 0; round < 4; ++round) {
     e.step();
-    const auto ids = drop_below_orifice(e, z_o, 30);
+    const auto ids = drop_below_orifice(e, z_o, count);
     ASSERT_TRUE(b->hc->after_step(e, ev));
-    ASSERT_EQ(ev.reinserted, 30);
+    ASSERT_EQ(ev.reinserted, count);
     SCOPED_TRACE("round " + std::to_string(round));
     expect_cleanly_reinserted(e, ids, z_o);
-    expect_resting_on_material(e, ids);
-    expect_ids_intact(e.particles, 300);
+    if (also) also(e, ids);
+    expect_ids_intact(e.particles, grains);
     if (testing::Test::HasFailure()) return;
   }
+}
+}  // namespace
+
+TEST(HopperReinsertion, SurfaceModeDropsEachGrainOntoTheMaterialBelowIt) {
+  // A settled bed is not needed: the lattice's top layer is the material. Every grain lands on a
+  // grain below it and overlaps nothing (expect_cleanly_reinserted).
+  reinsertion_rounds(every_step_scene(60, "0.16", 300), 300, 30, expect_resting_on_material);
 }
 
 TEST(HopperReinsertion, TopModePlacesAboveTheHighestGrain) {
@@ -1290,22 +1302,7 @@ TEST(HopperReinsertion, ShallowConeKeepsReinsertedGrainsOffTheWall) {
   // radii from it along the normal.
   for (const char* mode : {"surface", "top"}) {
     SCOPED_TRACE(mode);
-    auto b = build(every_step_scene(30, "0.08", 120, 3, mode));
-    hf::Engine& e = b->e;
-    const double z_o = b->hc->z_orifice();
-    hf::HopperController::Event ev;
-    e.step();
-    ASSERT_TRUE(b->hc->after_step(e, ev) && ev.opened_now);
-    for (int round = 0; round < 4; ++round) {
-      e.step();
-      const auto ids = drop_below_orifice(e, z_o, 40);
-      ASSERT_TRUE(b->hc->after_step(e, ev));
-      ASSERT_EQ(ev.reinserted, 40);
-      SCOPED_TRACE("round " + std::to_string(round));
-      expect_cleanly_reinserted(e, ids, z_o);
-      expect_ids_intact(e.particles, 120);
-      if (testing::Test::HasFailure()) return;
-    }
+    reinsertion_rounds(every_step_scene(30, "0.08", 120, 3, mode), 120, 40);
   }
 }
 

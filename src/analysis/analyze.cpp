@@ -502,6 +502,27 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   // <v> . u = |<v>|, and every error and ratio below applies unchanged (to first order, the
   // delta method's error of the modulus).
   const bool velocity = o.quantity == "velocity";
+  // Where a grain above the orifice plane counts, shared by both passes: its field cell and
+  // profile bin (-1: none) and its centre, wall and Mass Flow Index regions.
+  struct Place {
+    Spherical sp;
+    Vec3 vs;  // spherical velocity components
+    int cell, bin;
+    bool centre, wall, mfi_c, mfi_w;
+  };
+  auto place = [&](Vec3 x, Vec3 v) {
+    const Spherical sp = to_spherical(x);
+    const double ax = axis_distance(x), wd = wall_distance(sp, R.phi_w);
+    const bool in_mfi = sp.rho >= mfi_lo && sp.rho <= mfi_hi;
+    return Place{sp,
+                 spherical_components(x, v),
+                 grid.index(sp.rho, sp.phi, R.phi_slack),
+                 prof_c.bin_of(sp.rho),
+                 ax <= R.center_w,
+                 wd <= R.wall_w,
+                 in_mfi && ax <= mfi_cw,
+                 in_mfi && wd <= mfi_ww};
+  };
   std::vector<Vec3> dir_cell, dir_c(velocity ? prof_bins : 0), dir_w(velocity ? prof_bins : 0);
   Vec3 dir_mfi_c{}, dir_mfi_w{};
   if (velocity) {
@@ -509,20 +530,13 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
     try {
       for_each_snapshot(files, k0, k1, [&](std::size_t, const Snapshot& s) {
         for (std::size_t i = 0; i < s.size(); ++i) {
-          const Vec3 x = s.position[i];
-          if (x.z < R.z_o) continue;
-          const Spherical sp = to_spherical(x);
-          const Vec3 vs = spherical_components(x, s.velocity[i]);
-          const int c = grid.index(sp.rho, sp.phi, R.phi_slack);
-          if (c >= 0) dir_cell[c] += vs;
-          const double ax = axis_distance(x), wd = wall_distance(sp, R.phi_w);
-          const int b = prof_c.bin_of(sp.rho);
-          if (b >= 0 && ax <= R.center_w) dir_c[b] += vs;
-          if (b >= 0 && wd <= R.wall_w) dir_w[b] += vs;
-          if (sp.rho >= mfi_lo && sp.rho <= mfi_hi) {
-            if (ax <= mfi_cw) dir_mfi_c += vs;
-            if (wd <= mfi_ww) dir_mfi_w += vs;
-          }
+          if (s.position[i].z < R.z_o) continue;
+          const Place g = place(s.position[i], s.velocity[i]);
+          if (g.cell >= 0) dir_cell[g.cell] += g.vs;
+          if (g.bin >= 0 && g.centre) dir_c[g.bin] += g.vs;
+          if (g.bin >= 0 && g.wall) dir_w[g.bin] += g.vs;
+          if (g.mfi_c) dir_mfi_c += g.vs;
+          if (g.mfi_w) dir_mfi_w += g.vs;
         }
       });
     } catch (const IoError& e) {
@@ -535,11 +549,7 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
     std::vector<Vec3> block(grid.cells());
     for (int c = 0; c < grid.cells(); ++c) {
       Vec3 sum{};
-      for (int di = -1; di <= 1; ++di)
-        for (int dj = -1; dj <= 1; ++dj) {
-          const int a = grid.ir(c) + di, b = grid.ip(c) + dj;
-          if (a >= 0 && a < grid.nr && b >= 0 && b < grid.np) sum += dir_cell[a * grid.np + b];
-        }
+      grid.for_block(c, [&](int k) { sum += dir_cell[k]; });
       block[c] = unit(sum);
     }
     field.set_block_directions(std::move(block));
@@ -572,23 +582,21 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
     for_each_snapshot(files, k0, k1, [&](std::size_t k, const Snapshot& s) {
       double bsum = 0, bn = 0;
       for (std::size_t i = 0; i < s.size(); ++i) {
-        const Vec3 x = s.position[i];
-        if (x.z < R.z_o) continue;
-        const Spherical sp = to_spherical(x);
-        const Vec3 vs = spherical_components(x, s.velocity[i]);
+        if (s.position[i].z < R.z_o) continue;
+        const Place g = place(s.position[i], s.velocity[i]);
+        const Vec3 vs = g.vs;
         const double q = radial ? -vs.x : norm(s.velocity[i]);
-        // The grain's q for a cell, bin or region of mean direction u.
-        auto along = [&](const Vec3& u) { return velocity ? dot(vs, u) : q; };
-        const int c = grid.index(sp.rho, sp.phi, R.phi_slack);
-        if (c >= 0) field.add(c, velocity ? along(dir_cell[c]) : q, vs.x, vs.y, vs.z);
-        const double ax = axis_distance(x), wd = wall_distance(sp, R.phi_w);
-        const int b = velocity ? prof_c.bin_of(sp.rho) : -1;
-        if (ax <= R.center_w) prof_c.add(sp.rho, b >= 0 ? along(dir_c[b]) : q);
-        if (wd <= R.wall_w) prof_w.add(sp.rho, b >= 0 ? along(dir_w[b]) : q);
-        if (sp.rho >= mfi_lo && sp.rho <= mfi_hi) {
-          if (ax <= mfi_cw) mfi_c.add(along(dir_mfi_c));
-          if (wd <= mfi_ww) mfi_w.add(along(dir_mfi_w));
-        }
+        // The grain's q in a cell, bin or region of mean direction u (velocity: its component
+        // along u; the directions exist only then).
+        auto along = [&](const std::vector<Vec3>& dirs, int k) {
+          return velocity && k >= 0 ? dot(vs, dirs[k]) : q;
+        };
+        if (g.cell >= 0) field.add(g.cell, along(dir_cell, g.cell), vs.x, vs.y, vs.z);
+        if (g.centre) prof_c.add(g.sp.rho, along(dir_c, g.bin));
+        if (g.wall) prof_w.add(g.sp.rho, along(dir_w, g.bin));
+        if (g.mfi_c) mfi_c.add(velocity ? dot(vs, dir_mfi_c) : q);
+        if (g.mfi_w) mfi_w.add(velocity ? dot(vs, dir_mfi_w) : q);
+        const Spherical& sp = g.sp;
         if (sp.rho >= bulk_lo && sp.rho <= bulk_hi) {
           bsum += norm(s.velocity[i]);
           bn += 1;

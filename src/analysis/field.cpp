@@ -42,17 +42,12 @@ void FieldAccumulator::close_unit() {
   for (int c = 0; c < g_.cells(); ++c) {
     own_[c].add(cur_s_[c], cur_n_[c]);
     own_[c].close_unit();
-    const int i = g_.ir(c), j = g_.ip(c);
     double s = 0, n = 0, v[3] = {0, 0, 0};
-    for (int di = -1; di <= 1; ++di)
-      for (int dj = -1; dj <= 1; ++dj) {
-        const int a = i + di, b = j + dj;
-        if (a < 0 || a >= g_.nr || b < 0 || b >= g_.np) continue;
-        const int k = a * g_.np + b;
-        s += cur_s_[k];
-        n += cur_n_[k];
-        for (int m = 0; m < 3; ++m) v[m] += cur_v_[m][k];
-      }
+    g_.for_block(c, [&](int k) {
+      s += cur_s_[k];
+      n += cur_n_[k];
+      for (int m = 0; m < 3; ++m) v[m] += cur_v_[m][k];
+    });
     if (!block_dir_.empty())
       s = v[0] * block_dir_[c].x + v[1] * block_dir_[c].y + v[2] * block_dir_[c].z;
     smooth_[c].add(s, n);

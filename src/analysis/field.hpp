@@ -20,6 +20,17 @@ struct PolarGrid {
   int index(double rho, double phi, double phi_slack = 0) const;
   int ir(int c) const { return c / np; }
   int ip(int c) const { return c % np; }
+  // Calls f(k) for every cell k of the 3x3 block around cell c inside the grid (the paper's
+  // smoothing), row by row.
+  template <class F>
+  void for_block(int c, F&& f) const {
+    const int i = ir(c), j = ip(c);
+    for (int di = -1; di <= 1; ++di)
+      for (int dj = -1; dj <= 1; ++dj) {
+        const int a = i + di, b = j + dj;
+        if (a >= 0 && a < nr && b >= 0 && b < np) f(a * np + b);
+      }
+  }
 };
 
 // Per cell: the analysed quantity q of every grain visiting the cell (pooled over snapshots)
