@@ -21,6 +21,7 @@ find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(ZLIB REQUIRED)  # CRC-32 of the whole-file digests (src/durable.hpp)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 
@@ -44,7 +45,7 @@ add_library(hf_core STATIC ${HF_CORE_SOURCES})
 target_include_directories(hf_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src ${HDF5_INCLUDE_DIRS})
 target_link_libraries(hf_core PUBLIC hf_kernels Eigen3::Eigen tomlplusplus::tomlplusplus
                                      nlohmann_json::nlohmann_json PkgConfig::FFTW3 CLI11::CLI11
-                                     ${HDF5_C_LIBRARIES})
+                                     ${HDF5_C_LIBRARIES} ZLIB::ZLIB)
 target_compile_definitions(hf_core PUBLIC HOPPERFLOW_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
 add_executable(hopperflow src/main.cpp)

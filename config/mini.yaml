@@ -10,6 +10,7 @@ mem_mb: 500
 runtime: 30
 analyze_mem_mb: 1000
 analyze_runtime: 15
+archive: results/archive   # a miniature study's numbers stay out of docs/paper/data
 analyze_options: ["--quantity", "velocity"]   # the paper's |<v>|, as in config/config.yaml
 cases:
   - {name: demo_a60, scene: profiles/demo.toml}

@@ -1,5 +1,6 @@
 #include "checkpoint.hpp"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <cstdlib>
@@ -52,10 +53,17 @@ void get(hid_t f, const std::string& name, std::vector<T>& v) {
 // clang-format on
 }  // namespace
 
+std::string previous_checkpoint_path(const std::string& path) {
+  const std::string ext = ".h5";
+  if (path.size() > ext.size() && path.compare(path.size() - ext.size(), ext.size(), ext) == 0)
+    return path.substr(0, path.size() - ext.size()) + ".prev.h5";
+  return path + ".prev";
+}
+
 void write_checkpoint(const std::string& path, const Engine& e, const HopperController* hopper,
                       const RunCounters& c) {
   static_assert(sizeof(Pair) == 2 * sizeof(std::uint32_t));
-  h5::write_atomically(path, [&](hid_t f) {
+  const std::string image = h5::build_image([&](hid_t f) {
     h5::write_attr_string(f, "format", "hopperflow-checkpoint-2");
     h5::write_attr_int(f, "step", e.step_count);
     h5::write_attr_double(f, "dt", e.settings.dt);
@@ -66,6 +74,8 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
     h5::write_attr_int(f, "diagnostics_bytes", static_cast<std::int64_t>(c.diagnostics_bytes));
     h5::write_attr_int(f, "discharge_bytes", static_cast<std::int64_t>(c.discharge_bytes));
     h5::write_attr_double(f, "wall_seconds", c.wall_seconds);
+    h5::write_attr_int(f, "diagnostics_crc32", c.diagnostics_crc32);
+    h5::write_attr_int(f, "discharge_crc32", c.discharge_crc32);
     const ParticleArrays& P = e.particles;
 #define X(name) put(f, "particles_" #name, P.name);
     HF_PARTICLE_FIELDS(X)
@@ -95,13 +105,15 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
       h5::write_attr_int(f, "hopper_discharged", st.discharged);
       h5::write_attr_string(f, "hopper_rng", st.rng);
     }
-    // Fault injection for the crash test: die half-way through writing the temporary file.
-    if (const char* crash = std::getenv("HOPPERFLOW_TEST_CRASH_IN_CHECKPOINT");
-        crash && std::atol(crash) == e.step_count) {
-      H5Fflush(f, H5F_SCOPE_GLOBAL);
-      ::_exit(99);
-    }
   });
+  // Fault injection for the crash test: die half-way through writing the temporary file.
+  if (const char* crash = std::getenv("HOPPERFLOW_TEST_CRASH_IN_CHECKPOINT");
+      crash && std::atol(crash) == e.step_count) {
+    const int fd = ::open((path + ".tmp").c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    if (fd >= 0 && ::write(fd, image.data(), image.size() / 2) > 0) ::fsync(fd);
+    ::_exit(99);
+  }
+  durable::write_file(path, image, "checkpoint", previous_checkpoint_path(path));
 }
 
 void read_checkpoint(const std::string& path, Engine& e, HopperController* hopper, RunCounters& c,
@@ -123,6 +135,15 @@ void read_checkpoint(const std::string& path, Engine& e, HopperController* hoppe
     c.diagnostics_bytes = static_cast<std::uint64_t>(h5::read_attr_int(f, "diagnostics_bytes"));
     c.discharge_bytes = static_cast<std::uint64_t>(h5::read_attr_int(f, "discharge_bytes"));
     c.wall_seconds = h5::read_attr_double(f, "wall_seconds");
+    // Checkpoints before the CSV digests existed lack them (0 = not recorded).
+    c.diagnostics_crc32 =
+        h5::has_attr(f, "diagnostics_crc32")
+            ? static_cast<std::uint32_t>(h5::read_attr_int(f, "diagnostics_crc32"))
+            : 0;
+    c.discharge_crc32 = h5::has_attr(f, "discharge_crc32")
+                            ? static_cast<std::uint32_t>(h5::read_attr_int(f, "discharge_crc32"))
+                            : 0;
+    c.has_csv_crc32 = h5::has_attr(f, "diagnostics_crc32");
     ParticleArrays& P = e.particles;
 #define X(name) get(f, "particles_" #name, P.name);
     HF_PARTICLE_FIELDS(X)

@@ -1,8 +1,9 @@
 // Checkpoints: the complete state of a run (particles in storage order with every Gear
 // derivative, the neighbour list with its reference positions and contact histories, the wall
 // springs, wall switches, the hopper procedure and its random generator, output counters), so
-// that a resumed run continues to the bit as if it had never stopped. Written atomically: a kill
-// at any instant leaves the previous checkpoint intact.
+// that a resumed run continues to the bit as if it had never stopped. Written atomically with a
+// whole-file digest (durable.hpp): a kill at any instant leaves the previous checkpoint intact,
+// and every read verifies every byte.
 #pragma once
 
 #include <cstdint>
@@ -19,7 +20,14 @@ struct RunCounters {
   std::uint64_t diagnostics_bytes = 0;  // size of diagnostics.csv at the checkpoint
   std::uint64_t discharge_bytes = 0;    // size of discharge.csv at the checkpoint
   double wall_seconds = 0;              // wall time spent so far (s)
+  std::uint32_t diagnostics_crc32 = 0;  // CRC-32 of those diagnostics_bytes bytes
+  std::uint32_t discharge_crc32 = 0;    // and of the discharge_bytes bytes
+  bool has_csv_crc32 = false;           // read: the checkpoint records the two CRCs
 };
+
+// The previous checkpoint kept next to PATH ("checkpoint.h5" -> "checkpoint.prev.h5"): each
+// write keeps the one it replaces there, so a damaged latest checkpoint can fall back.
+std::string previous_checkpoint_path(const std::string& path);
 
 void write_checkpoint(const std::string& path, const Engine& e, const HopperController* hopper,
                       const RunCounters& c);

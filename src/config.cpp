@@ -484,7 +484,55 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
     top.fail("particle", nullptr,
              "the scene has no grains: give [[particle]] entries, a [packing] file, a [lattice] "
              "or a [hopper]");
+  try {
+    check_run_size(s);
+  } catch (const ConfigError& e) {
+    throw ConfigError(file + ": " + e.what());
+  }
   return s;
+}
+
+void check_run_size(const SceneSpec& s, const std::string& duration_key,
+                    const std::string& dt_key) {
+  const double dt = s.engine.dt;
+  auto say = [](double v) {
+    std::ostringstream o;
+    o << v;
+    return o.str();
+  };
+  const double steps = s.duration / dt;
+  if (!(steps <= kMaxSteps))
+    throw ConfigError(duration_key + " = " + say(s.duration) + " s with " + dt_key + " = " +
+                      say(dt) + " s is " + say(steps) + " steps, more than the limit of " +
+                      say(kMaxSteps) + " (about 96 days of a 20000-grain run on 2 cores)");
+  const struct {
+    const char* key;
+    double v;
+    bool files;
+  } intervals[] = {{"[output] snapshot_interval", s.output.snapshot_interval, true},
+                   {"[output] diagnostics_interval", s.output.diagnostics_interval, false},
+                   {"[output] vtk_interval", s.output.vtk_interval, true},
+                   {"[output] checkpoint_interval", s.output.checkpoint_interval, false}};
+  for (const auto& iv : intervals) {
+    if (iv.v <= 0) continue;  // 0 = off where allowed (the parser checked the sign)
+    if (!(iv.v / dt <= kMaxSteps))
+      throw ConfigError(std::string(iv.key) + " = " + say(iv.v) + " s is " + say(iv.v / dt) +
+                        " steps of " + say(dt) + " s, more than the limit of " + say(kMaxSteps));
+    if (iv.files && s.duration / iv.v > kMaxOutputFiles)
+      throw ConfigError(std::string(iv.key) + " = " + say(iv.v) + " s over " + duration_key +
+                        " = " + say(s.duration) + " s would write " + say(s.duration / iv.v) +
+                        " files, more than the limit of " + say(kMaxOutputFiles));
+  }
+  for (double w : {s.output.checkpoint_wall_interval, s.output.progress_interval})
+    if (w > 1e9)
+      throw ConfigError("[output] wall-clock intervals must be below 1e9 s, not " + say(w));
+  std::size_t grains = s.particles.size();
+  if (s.lattice) grains += s.lattice->count;
+  if (s.hopper) grains += s.hopper->grains;
+  if (static_cast<double>(grains) > kMaxGrains)
+    throw ConfigError("the scene has " + std::to_string(grains) +
+                      " grains, more than the limit of " + say(kMaxGrains) +
+                      " ([lattice] count / [hopper] grains)");
 }
 
 SceneSpec load_scene(const std::string& path) {

@@ -148,6 +148,20 @@ struct SceneSpec {
 SceneSpec load_scene(const std::string& path);
 SceneSpec parse_scene(const std::string& toml_text, const std::string& source_name);
 
+// The most steps a run may take (duration / dt), and the most files one output may write: about
+// 96 days of a 20000-grain run on this project's 2-core machine. Beyond them a key is surely a
+// typo (e.g. duration = 1e300), and step counts would overflow.
+inline constexpr double kMaxSteps = 1e10;
+inline constexpr double kMaxOutputFiles = 1e7;
+inline constexpr double kMaxGrains = 1e8;
+
+// Checks the run's size from its (possibly overridden) duration, dt and intervals: steps within
+// kMaxSteps, snapshots and VTK files within kMaxOutputFiles. `duration_key` names where the
+// duration came from ("[scene] duration" or "--until"), `dt_key` the time step's. Throws
+// ConfigError naming the key, the value and the limit.
+void check_run_size(const SceneSpec& s, const std::string& duration_key = "[scene] duration",
+                    const std::string& dt_key = "[scene] dt");
+
 // The scene as run, every default filled in, as TOML (re-loadable by load_scene).
 std::string scene_to_toml(const SceneSpec& s);
 

@@ -3,19 +3,85 @@
 #include <fcntl.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 
 namespace hf::h5 {
 
-Handle create_file(const std::string& path) {
-  return Handle(H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose,
-                "create " + path);
+namespace {
+herr_t collect_reason(unsigned n, const H5E_error2_t* e, void* out) {
+  auto* s = static_cast<std::string*>(out);
+  if (n == 0 && e->desc && *e->desc) {  // the innermost entry says what went wrong
+    *s = e->desc;
+    char minor[128] = "";
+    if (H5Eget_msg(e->min_num, nullptr, minor, sizeof minor) > 0 && *minor && *s != minor)
+      *s += std::string(" (") + minor + ")";
+  }
+  return 0;
+}
+}  // namespace
+
+std::string reason() {
+  std::string s;
+  H5Ewalk2(H5E_DEFAULT, H5E_WALK_UPWARD, collect_reason, &s);
+  H5Eclear2(H5E_DEFAULT);
+  return s.empty() ? std::string() : ": " + s;
 }
 
-Handle open_file(const std::string& path) {
+void configure_error_printing() {
+  static const bool once = [] {
+    const char* v = std::getenv("HOPPERFLOW_HDF5_ERRORS");
+    if (!(v && std::string(v) == "1")) H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+    return true;
+  }();
+  (void)once;
+}
+
+std::string build_image(const std::function<void(hid_t)>& fill) {
+  configure_error_printing();
+  static std::atomic<unsigned long> serial{0};
+  // The core driver without a backing store: the file lives in memory until it is written out
+  // whole, so every write to disk is one checked write (durable.hpp).
+  const std::string name = "hopperflow-image-" + std::to_string(serial++);
+  Handle fcpl(H5Pcreate(H5P_FILE_CREATE), H5Pclose, "make file-creation properties");
+  if (H5Pset_userblock(fcpl, durable::kUserBlock) < 0)
+    throw IoError("HDF5: cannot reserve the digest block" + reason());
+  Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "make file-access properties");
+  if (H5Pset_fapl_core(fapl, 1 << 20, 0) < 0)
+    throw IoError("HDF5: no in-memory file driver" + reason());
+  Handle f(H5Fcreate(name.c_str(), H5F_ACC_TRUNC, fcpl, fapl), H5Fclose, "create a file in memory");
+  fill(static_cast<hid_t>(f));
+  if (H5Fflush(f, H5F_SCOPE_GLOBAL) < 0) throw IoError("HDF5: cannot flush the file" + reason());
+  const ssize_t n = H5Fget_file_image(f, nullptr, 0);
+  if (n <= 0) throw IoError("HDF5: cannot get the file's image" + reason());
+  // The core driver's image starts at the superblock (the file's base address is the end of
+  // the user block), so the digest block goes in front of it.
+  std::string image(durable::kUserBlock + static_cast<std::size_t>(n), '\0');
+  if (H5Fget_file_image(f, image.data() + durable::kUserBlock, static_cast<std::size_t>(n)) != n)
+    throw IoError("HDF5: cannot copy the file's image" + reason());
+  f.close("the file in memory");
+  durable::seal(image);
+  return image;
+}
+
+Handle open_file(const std::string& path, bool* had_digest) {
+  configure_error_printing();
   if (!std::filesystem::exists(path)) throw IoError("no such file: " + path);
-  return Handle(H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose,
+  std::string bytes = durable::read_file(path);
+  const bool digest = durable::verify(bytes);  // throws for a damaged file
+  if (had_digest) *had_digest = digest;
+  // HDF5 opens the verified bytes (after the digest block: the core driver's image starts at
+  // the superblock), not the file again, so what is read is what was checked.
+  const std::size_t skip = digest ? durable::kUserBlock : 0;
+  Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "make file-access properties");
+  if (H5Pset_fapl_core(fapl, 1 << 20, 0) < 0 ||
+      H5Pset_file_image(fapl, bytes.data() + skip, bytes.size() - skip) < 0)
+    throw IoError("HDF5: cannot open " + path + " from memory" + reason());
+  static std::atomic<unsigned long> serial{0};
+  const std::string name = "hopperflow-read-" + std::to_string(serial++);
+  return Handle(H5Fopen(name.c_str(), H5F_ACC_RDONLY, fapl), H5Fclose,
                 "open " + path + " (not an HDF5 file, or damaged)");
 }
 
@@ -44,7 +110,7 @@ void write_array(hid_t file, const std::string& name, hid_t type, const void* da
   Handle set(H5Dcreate2(file, name.c_str(), ftype, space, H5P_DEFAULT, dcpl, H5P_DEFAULT), H5Dclose,
              "create dataset " + name);
   if (rows > 0 && H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
-    throw IoError("HDF5: cannot write dataset " + name);
+    throw IoError("HDF5: cannot write dataset " + name + reason());
 }
 
 std::uint64_t rows_of(hid_t file, const std::string& name, std::uint64_t cols) {
@@ -65,7 +131,7 @@ void read_array(hid_t file, const std::string& name, hid_t type, void* out) {
   Handle space(H5Dget_space(set), H5Sclose, "get dataspace of " + name);
   if (H5Sget_simple_extent_npoints(space) == 0) return;
   if (H5Dread(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out) < 0)
-    throw IoError("HDF5: cannot read dataset " + name);
+    throw IoError("HDF5: cannot read dataset " + name + reason());
 }
 
 namespace {
@@ -73,12 +139,12 @@ void write_attr(hid_t obj, const std::string& name, hid_t type, const void* v) {
   Handle space(H5Screate(H5S_SCALAR), H5Sclose, "make scalar space");
   Handle a(H5Acreate2(obj, name.c_str(), type, space, H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
            "create attribute " + name);
-  if (H5Awrite(a, type, v) < 0) throw IoError("HDF5: cannot write attribute " + name);
+  if (H5Awrite(a, type, v) < 0) throw IoError("HDF5: cannot write attribute " + name + reason());
 }
 void read_attr(hid_t obj, const std::string& name, hid_t type, void* v) {
   if (H5Aexists(obj, name.c_str()) <= 0) throw IoError("missing attribute " + name);
   Handle a(H5Aopen(obj, name.c_str(), H5P_DEFAULT), H5Aclose, "open attribute " + name);
-  if (H5Aread(a, type, v) < 0) throw IoError("HDF5: cannot read attribute " + name);
+  if (H5Aread(a, type, v) < 0) throw IoError("HDF5: cannot read attribute " + name + reason());
 }
 }  // namespace
 
@@ -103,30 +169,17 @@ std::int64_t read_attr_int(hid_t obj, const std::string& name) {
   read_attr(obj, name, H5T_NATIVE_INT64, &v);
   return v;
 }
+bool has_attr(hid_t obj, const std::string& name) {
+  return H5Aexists(obj, name.c_str()) > 0;
+}
 std::string read_attr_string(hid_t obj, const std::string& name) {
   if (H5Aexists(obj, name.c_str()) <= 0) throw IoError("missing attribute " + name);
   Handle a(H5Aopen(obj, name.c_str(), H5P_DEFAULT), H5Aclose, "open attribute " + name);
   Handle t(H5Aget_type(a), H5Tclose, "get attribute type");
   std::string s(H5Tget_size(t), '\0');
-  if (H5Aread(a, t, s.data()) < 0) throw IoError("HDF5: cannot read attribute " + name);
+  if (H5Aread(a, t, s.data()) < 0) throw IoError("HDF5: cannot read attribute " + name + reason());
   while (!s.empty() && s.back() == '\0') s.pop_back();
   return s;
-}
-
-void commit_file(const std::string& tmp, const std::string& path) {
-  const int fd = ::open(tmp.c_str(), O_RDONLY);
-  if (fd >= 0) {
-    ::fsync(fd);
-    ::close(fd);
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0)
-    throw IoError("cannot rename " + tmp + " to " + path);
-  const auto dir = std::filesystem::path(path).parent_path();
-  const int dfd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY);
-  if (dfd >= 0) {
-    ::fsync(dfd);
-    ::close(dfd);
-  }
 }
 
 }  // namespace hf::h5

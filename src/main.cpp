@@ -6,6 +6,8 @@
 #include <iostream>
 
 #include "analysis/cli.hpp"
+#include "check.hpp"
+#include "h5util.hpp"
 #include "run.hpp"
 
 int main(int argc, char** argv) {
@@ -21,6 +23,7 @@ int main(int argc, char** argv) {
     ::setenv("GOMP_SPINCOUNT", "50000", 1);
     ::execv("/proc/self/exe", argv);  // returns only on failure: then go on as we are
   }
+  hf::h5::configure_error_printing();  // HDF5's stack only with HOPPERFLOW_HDF5_ERRORS=1
   CLI::App app{"hopperflow: DEM of granular discharge through conical hoppers, with analysis"};
   app.require_subcommand(1);
 
@@ -62,6 +65,14 @@ int main(int argc, char** argv) {
   exp->add_option("dir", export_dir, "run directory")->required()->check(CLI::ExistingDirectory);
   exp->add_flag("--csv", csv, "CSV: t,id,x,y,z,vx,vy,vz,wx,wy,wz,r")->required();
   exp->add_option("--output", export_out, "output file (default DIR/snapshots.csv; - = stdout)");
+
+  std::string check_dir;
+  CLI::App* chk = app.add_subcommand(
+      "check",
+      "verify every file of a run directory (digests, checksums, the snapshot sequence, "
+      "the CSV records against the checkpoints); exit 0 only when all is sound, 1 when "
+      "anything is damaged");
+  chk->add_option("dir", check_dir, "run directory")->required()->check(CLI::ExistingDirectory);
 
   hf::analysis::register_analysis_commands(app);
 
@@ -107,5 +118,6 @@ int main(int argc, char** argv) {
     return hf::run_command(ro);
   }
   if (exp->parsed()) return hf::export_csv_command(export_dir, export_out);
+  if (chk->parsed()) return hf::check_run_dir(check_dir, std::cout);
   return 0;
 }

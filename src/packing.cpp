@@ -564,7 +564,9 @@ PackingGrains read_packing(const PackingSpec& p, const MaterialSpec& material,
                     "), so this would not be the same start. A run started from it continues "
                     "with 'hopperflow run --resume DIR', which does not read the file; to start "
                     "afresh from the file as it is now, delete packing.bytes and packing.fnv1a64");
-  const bool hdf5 = bytes.size() >= 8 && std::memcmp(bytes.data(), "\x89HDF\r\n\x1a\n", 8) == 0;
+  // HDF5's own signature, or hopperflow's digest block in front of it (durable.hpp)
+  const bool hdf5 = bytes.size() >= 8 && (std::memcmp(bytes.data(), "\x89HDF\r\n\x1a\n", 8) == 0 ||
+                                          std::memcmp(bytes.data(), "HFDIGEST", 8) == 0);
   std::string format = p.format;
   if (format == "auto") {
     if (hdf5) {

@@ -19,6 +19,7 @@
 
 #include "checkpoint.hpp"
 #include "config.hpp"
+#include "durable.hpp"
 #include "h5util.hpp"
 #include "hopper_fill.hpp"
 #include "scene.hpp"
@@ -49,13 +50,7 @@ std::string human_time(double s) {
 }
 
 void write_text_atomically(const fs::path& p, const std::string& text) {
-  const std::string tmp = p.string() + ".tmp";
-  {
-    std::ofstream o(tmp, std::ios::binary);
-    o << text;
-    if (!o) throw IoError("cannot write " + tmp);
-  }
-  h5::commit_file(tmp, p.string());
+  durable::write_file(p.string(), text, "text");
 }
 
 // Legacy VTK polydata (ParaView reads it): points, radius, velocity, angular velocity, id.
@@ -105,7 +100,7 @@ nlohmann::json run_json(const SceneSpec& s) {
 
 bool dir_holds_run(const fs::path& d) {
   return fs::exists(d / "scene.toml") || fs::exists(d / "checkpoint.h5") ||
-         fs::exists(d / "snapshots");
+         fs::exists(d / "checkpoint.prev.h5") || fs::exists(d / "snapshots");
 }
 
 class Runner {
@@ -115,9 +110,14 @@ class Runner {
   int run() {
     // 1. Everything that can be wrong with the input is found before anything is written.
     if (o_.resume) {
-      if (!fs::exists(dir_ / "checkpoint.h5"))
+      const bool any_checkpoint =
+          fs::exists(dir_ / "checkpoint.h5") || fs::exists(dir_ / "checkpoint.prev.h5");
+      if (!any_checkpoint && !fs::exists(dir_ / "scene.toml"))
         throw ConfigError("--resume " + dir_.string() +
-                          ": no checkpoint.h5 there (was the run started with hopperflow run?)");
+                          ": no checkpoint.h5 and no scene.toml there (was the run started with "
+                          "hopperflow run?)");
+      // Killed before its first checkpoint: the run starts again from its scene.
+      restart_ = !any_checkpoint;
       spec_ = load_scene((dir_ / "scene.toml").string());
     } else if (branch()) {
       const fs::path src(o_.branch_from);
@@ -156,12 +156,15 @@ class Runner {
     if (!o_.integrator.empty()) spec_.engine.integrator = integrator_from_name(o_.integrator);
     if (o_.allow_unstable_dt) spec_.allow_unstable_dt = true;
     if (o_.threads > 0) spec_.threads = o_.threads;
+    check_run_size(spec_, o_.until > 0 ? "--until" : "[scene] duration",
+                   o_.dt > 0 ? "--dt" : "[scene] dt");
     e_.profile.on = o_.profile;
     if (spec_.threads > 0) omp_set_num_threads(spec_.threads);
     build_structure(spec_, e_);
     hopper_ = make_hopper_controller(spec_, e_);
-    if (o_.resume) {
-      read_checkpoint((dir_ / "checkpoint.h5").string(), e_, hopper_ ? &*hopper_ : nullptr, c_);
+    if (o_.resume && !restart_) {
+      read_latest_good_checkpoint(dir_);
+      verify_csv_prefixes();
       e_.resume();
     } else if (branch()) {
       adopt_branch_checkpoint();
@@ -182,30 +185,91 @@ class Runner {
 
  private:
   void prepare_dir() {
+    if (!o_.resume || restart_) {
+      // scene.toml first: a run killed from here on restarts from it with --resume.
+      fs::create_directories(dir_);
+      write_text_atomically(dir_ / "scene.toml", scene_to_toml(spec_));
+    }
     fs::create_directories(dir_ / "snapshots");
     if (spec_.output.vtk_interval > 0) fs::create_directories(dir_ / "vtk");
+    if (!damaged_.empty()) {
+      // Kept for inspection, and out of the way: the next checkpoint must not keep it as the
+      // previous one.
+      fs::rename(dir_ / "checkpoint.h5", dir_ / "checkpoint.damaged.h5");
+    }
     if (branch()) {
       // The source's rows up to its checkpoint, then this run's.
-      write_text_atomically(dir_ / "scene.toml", scene_to_toml(spec_));
       write_text_atomically(dir_ / "run.json", run_json(spec_).dump(2) + "\n");
       const fs::path src(o_.branch_from);
       copy_prefix(src / "diagnostics.csv", dir_ / "diagnostics.csv", c_.diagnostics_bytes);
       if (hopper_) copy_prefix(src / "discharge.csv", dir_ / "discharge.csv", c_.discharge_bytes);
-    } else if (o_.resume) {
+    } else if (o_.resume && !restart_) {
       // Rows written after the checkpoint are replayed identically, so drop them first.
       truncate(dir_ / "diagnostics.csv", c_.diagnostics_bytes);
       if (hopper_) truncate(dir_ / "discharge.csv", c_.discharge_bytes);
       if (o_.until > 0) write_text_atomically(dir_ / "scene.toml", scene_to_toml(spec_));
     } else {
-      write_text_atomically(dir_ / "scene.toml", scene_to_toml(spec_));
       write_text_atomically(dir_ / "run.json", run_json(spec_).dump(2) + "\n");
-      std::ofstream(dir_ / "diagnostics.csv")
-          << "time,kinetic,elastic,potential,contacts,wall_contacts,max_overlap,rebuilds\n";
-      if (hopper_) std::ofstream(dir_ / "discharge.csv") << "time,reinserted,in_hopper\n";
+      write_text_atomically(
+          dir_ / "diagnostics.csv",
+          "time,kinetic,elastic,potential,contacts,wall_contacts,max_overlap,rebuilds\n");
+      if (hopper_) write_text_atomically(dir_ / "discharge.csv", "time,reinserted,in_hopper\n");
     }
-    diag_.open(dir_ / "diagnostics.csv", std::ios::app);
-    if (hopper_) discharge_.open(dir_ / "discharge.csv", std::ios::app);
+    diag_.open((dir_ / "diagnostics.csv").string(), "csv");
+    if (hopper_) discharge_.open((dir_ / "discharge.csv").string(), "csv");
     log_.open(dir_ / "log.txt", std::ios::app);
+  }
+
+  // The latest checkpoint, or when it is damaged or missing the previous one (the message says
+  // which, why, and what it costs).
+  void read_latest_good_checkpoint(const fs::path& dir) {
+    const std::string latest = (dir / "checkpoint.h5").string();
+    const std::string prev = previous_checkpoint_path(latest);
+    HopperController* h = hopper_ ? &*hopper_ : nullptr;
+    std::string why;
+    if (fs::exists(latest)) {
+      try {
+        read_checkpoint(latest, e_, h, c_);
+        return;
+      } catch (const IoError& err) {
+        if (!fs::exists(prev)) throw;
+        why = err.what();
+        damaged_ = latest;
+      }
+    } else {
+      why = latest + " is missing";
+    }
+    c_ = RunCounters{};
+    try {
+      read_checkpoint(prev, e_, h, c_);
+    } catch (const IoError& err) {
+      throw IoError("no sound checkpoint to resume from: " + why + "; and " + err.what());
+    }
+    const double every = spec_.output.checkpoint_interval;
+    std::ostringstream m;
+    m << "warning: " << why << ". Resuming from the previous checkpoint " << prev
+      << " at t = " << static_cast<double>(e_.step_count) * spec_.engine.dt
+      << " s; this costs the simulated time since then, at most one checkpoint interval";
+    if (every > 0) m << " (" << every << " s)";
+    if (spec_.output.checkpoint_wall_interval > 0)
+      m << " or " << spec_.output.checkpoint_wall_interval << " s of wall time";
+    if (!damaged_.empty()) m << ". The damaged file is kept as checkpoint.damaged.h5";
+    fallback_note_ = m.str();
+    std::cerr << fallback_note_ << '\n';
+  }
+
+  // The CSV rows that the checkpoint covers must be the ones it saw: a damaged record is found
+  // before anything is appended to it.
+  void verify_csv_prefixes() const {
+    if (!c_.has_csv_crc32) return;  // a checkpoint from before the digests
+    auto check = [](const fs::path& p, std::uint64_t bytes, std::uint32_t want) {
+      if (durable::crc32_of_prefix(p.string(), bytes) != want)
+        throw IoError(p.string() + ": damaged: its first " + std::to_string(bytes) +
+                      " bytes differ from what the checkpoint recorded (CRC-32); 'hopperflow "
+                      "check' lists the damage");
+    };
+    check(dir_ / "diagnostics.csv", c_.diagnostics_bytes, c_.diagnostics_crc32);
+    if (hopper_) check(dir_ / "discharge.csv", c_.discharge_bytes, c_.discharge_crc32);
   }
 
   bool branch() const { return !o_.branch_from.empty(); }
@@ -298,10 +362,11 @@ class Runner {
       const Diagnostics d = e_.diagnostics();
       e_.check_health(d);
       check_energy(d);
-      diag_ << std::setprecision(10) << d.time << ',' << d.kinetic << ',' << d.elastic << ','
-            << d.potential << ',' << d.contacts << ',' << d.wall_contacts << ',' << d.max_overlap
-            << ',' << d.rebuilds << '\n';
-      diag_.flush();
+      std::ostringstream row;
+      row << std::setprecision(10) << d.time << ',' << d.kinetic << ',' << d.elastic << ','
+          << d.potential << ',' << d.contacts << ',' << d.wall_contacts << ',' << d.max_overlap
+          << ',' << d.rebuilds << '\n';
+      diag_.append(row.str());
     }
     if (snapshot || vtk) {
       const Snapshot s = snapshot_of(e_.particles, e_.time(), e_.step_count);
@@ -336,13 +401,14 @@ class Runner {
   }
 
   void checkpoint() {
-    diag_.flush();
-    if (discharge_.is_open()) discharge_.flush();
-    c_.diagnostics_bytes = fs::file_size(dir_ / "diagnostics.csv");
-    c_.discharge_bytes = hopper_ ? fs::file_size(dir_ / "discharge.csv") : 0;
+    c_.diagnostics_bytes = diag_.size();
+    c_.diagnostics_crc32 = diag_.crc();
+    c_.discharge_bytes = hopper_ ? discharge_.size() : 0;
+    c_.discharge_crc32 = hopper_ ? discharge_.crc() : 0;
     c_.wall_seconds = wall_before_ + seconds_since(start_);
     write_checkpoint((dir_ / "checkpoint.h5").string(), e_, hopper_ ? &*hopper_ : nullptr, c_);
     last_ckpt_wall_ = std::chrono::steady_clock::now();
+    last_ckpt_step_ = e_.step_count;
   }
 
   static double seconds_since(std::chrono::steady_clock::time_point t) {
@@ -385,13 +451,15 @@ class Runner {
         spec_.output.checkpoint_interval > 0
             ? std::max<std::int64_t>(1, steps_of(spec_.output.checkpoint_interval))
             : 0;
-    say(std::string(o_.resume ? "resuming " : "running ") + spec_.name + " (" +
+    if (!fallback_note_.empty()) say(fallback_note_, true);
+    if (restart_) say("no checkpoint in " + dir_.string() + ": starting again from its scene.toml");
+    say(std::string(o_.resume && !restart_ ? "resuming " : "running ") + spec_.name + " (" +
         std::to_string(e_.particles.size()) + " grains, " + std::to_string(omp_get_max_threads()) +
         " threads) from t = " + std::to_string(e_.time()) + " s to " +
         std::to_string(spec_.duration) + " s in " + dir_.string());
     if (branch())
       checkpoint();  // resumable from its first moment; its outputs continue the source's
-    else if (!o_.resume) {
+    else if (!o_.resume || restart_) {
       write_outputs(true, vtk_every > 0, true);
       checkpoint();
     }
@@ -425,9 +493,10 @@ class Runner {
             if (ev.opened_now) {
               say("t = " + std::to_string(ev.time) + " s: orifice opened");
             } else {
-              discharge_ << std::setprecision(10) << ev.time << ',' << ev.reinserted << ','
-                         << ev.in_hopper << '\n';
-              discharge_.flush();
+              std::ostringstream row;
+              row << std::setprecision(10) << ev.time << ',' << ev.reinserted << ',' << ev.in_hopper
+                  << '\n';
+              discharge_.append(row.str());
             }
             if (ev.clog_detected) {
               say("t = " + std::to_string(ev.time) + " s: CLOG - no grain has left for " +
@@ -462,16 +531,27 @@ class Runner {
           last_progress = std::chrono::steady_clock::now();
         }
       }
+      // The end state is checkpointed unless a checkpoint was just written at this step (so the
+      // previous checkpoint stays an earlier state to fall back to).
+      if (last_ckpt_step_ != e_.step_count) checkpoint();
+      progress(true);
+      write_summary(code);
     } catch (const NumericalBlowup& b) {
       say(std::string("error: ") + b.what(), true);
       say("the last good checkpoint is " + (dir_ / "checkpoint.h5").string() +
               " (the blown-up state was not saved)",
           true);
       return 3;
+    } catch (const durable::WriteError& w) {
+      // The file being written was never put under its final name; the checkpoints on disk are
+      // whole, so the run continues from the last of them once the fault is gone.
+      say(std::string("error: ") + w.what(), true);
+      say("stopped at t = " + std::to_string(e_.time()) +
+              " s; nothing damaged was kept. Once there is space: hopperflow run --resume " +
+              dir_.string(),
+          true);
+      return 5;
     }
-    checkpoint();
-    progress(true);
-    write_summary(code);
     return code;
   }
 
@@ -525,7 +605,12 @@ class Runner {
   Engine e_;
   std::optional<HopperController> hopper_;
   RunCounters c_;
-  std::ofstream diag_, discharge_, log_;
+  durable::AppendFile diag_, discharge_;
+  std::ofstream log_;
+  std::int64_t last_ckpt_step_ = -1;
+  bool restart_ = false;       // --resume of a run killed before its first checkpoint
+  std::string damaged_;        // the latest checkpoint when it was damaged (resumed from prev)
+  std::string fallback_note_;  // what the fallback to the previous checkpoint cost
   bool tty_ = false;
   std::chrono::steady_clock::time_point start_, last_ckpt_wall_;
   double wall_before_ = 0;
@@ -542,6 +627,9 @@ int run_command(const RunOptions& o) {
   try {
     Runner r(o);
     return r.run();
+  } catch (const durable::WriteError& e) {  // e.g. the disk full while preparing the directory
+    std::cerr << "error: " << e.what() << '\n';
+    return 5;
   } catch (const NumericalBlowup& e) {
     std::cerr << "error: " << e.what() << '\n';
     return 3;

@@ -31,19 +31,22 @@ void write_snapshot(const std::string& path, const Snapshot& s, const SnapshotSt
   h5::StorageOptions ids{-1, how.deflate, how.deflate > 0, true};
   h5::StorageOptions reals = ids;
   if (how.single) reals.file_type = H5T_IEEE_F32LE;
-  h5::write_atomically(path, [&](hid_t f) {
-    h5::write_attr_string(f, "format", "hopperflow-snapshot-1");
-    h5::write_attr_double(f, "time", s.time);
-    h5::write_attr_int(f, "step", s.step);
-    h5::write_attr_string(f, "precision", how.single ? "single" : "double");
-    const std::uint64_t n = s.size();
-    h5::write_array(f, "id", H5T_NATIVE_UINT32, s.id.data(), n, 1, ids);
-    h5::write_array(f, "radius", H5T_NATIVE_DOUBLE, s.radius.data(), n, 1, reals);
-    h5::write_array(f, "position", H5T_NATIVE_DOUBLE, s.position.data(), n, 3, reals);
-    h5::write_array(f, "velocity", H5T_NATIVE_DOUBLE, s.velocity.data(), n, 3, reals);
-    h5::write_array(f, "angular_velocity", H5T_NATIVE_DOUBLE, s.angular_velocity.data(), n, 3,
-                    reals);
-  });
+  h5::write_atomically(
+      path,
+      [&](hid_t f) {
+        h5::write_attr_string(f, "format", "hopperflow-snapshot-1");
+        h5::write_attr_double(f, "time", s.time);
+        h5::write_attr_int(f, "step", s.step);
+        h5::write_attr_string(f, "precision", how.single ? "single" : "double");
+        const std::uint64_t n = s.size();
+        h5::write_array(f, "id", H5T_NATIVE_UINT32, s.id.data(), n, 1, ids);
+        h5::write_array(f, "radius", H5T_NATIVE_DOUBLE, s.radius.data(), n, 1, reals);
+        h5::write_array(f, "position", H5T_NATIVE_DOUBLE, s.position.data(), n, 3, reals);
+        h5::write_array(f, "velocity", H5T_NATIVE_DOUBLE, s.velocity.data(), n, 3, reals);
+        h5::write_array(f, "angular_velocity", H5T_NATIVE_DOUBLE, s.angular_velocity.data(), n, 3,
+                        reals);
+      },
+      "snapshot");
 }
 
 Snapshot read_snapshot(const std::string& path) {

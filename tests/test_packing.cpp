@@ -813,7 +813,7 @@ TEST(PackingBadFiles, Hdf5FilesAreRefusedNamingFileDatasetAndReason) {
     SCOPED_TRACE(b.what);
     const fs::path f = base_dir() / "badh5" / b.name;
     fs::create_directories(f.parent_path());
-    hf::h5::write_atomically(f.string(), b.fill);
+    hf::h5::write_atomically(f.string(), b.fill, "test");
     const std::string m =
         config_error([&] { build(packing_scene(f.string(), b.extra), base_dir() / "bad.toml"); });
     expect_says(m, {"[packing] file " + f.string()});
@@ -821,7 +821,8 @@ TEST(PackingBadFiles, Hdf5FilesAreRefusedNamingFileDatasetAndReason) {
   }
   // Control: the same writer without a defect gives a loadable snapshot.
   const fs::path ok = base_dir() / "badh5" / "ok.h5";
-  hf::h5::write_atomically(ok.string(), [](hid_t f) { good_snapshot(f); });
+  hf::h5::write_atomically(
+      ok.string(), [](hid_t f) { good_snapshot(f); }, "test");
   EXPECT_EQ(build(packing_scene(ok.string()), base_dir() / "ok.toml")->e.particles.size(), 3u);
 }
 

@@ -1410,3 +1410,330 @@ TEST(HopperClog, WideOrificeDoesNotReportAClog) {
   ASSERT_TRUE(x.exited && x.code == 0) << x;
   EXPECT_EQ(slurp(out / "log.txt").find("CLOG"), std::string::npos);
 }
+
+// =============================================================================================
+// Reliability: every damaged byte detected, a damaged checkpoint falls back to the previous one,
+// a failed write (disk full) stops cleanly and resumes to the bit, numbers out of range refused.
+
+namespace {
+
+// `bytes` with `count` consecutive bytes from `at` changed (each XORed with a nonzero value).
+std::string damaged_copy(std::string bytes, std::size_t at, std::size_t count, std::mt19937& rng) {
+  std::uniform_int_distribution<int> nonzero(1, 255);
+  for (std::size_t k = at; k < std::min(bytes.size(), at + count); ++k)
+    bytes[k] = static_cast<char>(bytes[k] ^ nonzero(rng));
+  return bytes;
+}
+
+Exit check_dir(const fs::path& dir) {
+  return cli({"check", dir.string()});
+}
+
+// A copy of a run directory (for damaging it without touching the original).
+fs::path copy_run(const fs::path& from, const std::string& name) {
+  const fs::path to = fresh(name);
+  fs::copy(from, to, fs::copy_options::recursive);
+  return to;
+}
+
+}  // namespace
+
+TEST(Reliability, EveryDamagedCheckpointOrSnapshotIsDetectedNeverRead) {
+  const fs::path& a = straight_run();
+  const std::string ckpt = slurp(a / "checkpoint.h5");
+  const auto snaps = hf::list_snapshots(a.string());
+  ASSERT_GE(snaps.size(), 3u);
+  const std::string snap = slurp(snaps[2]);
+  const hf::SceneSpec s = hf::load_scene((a / "scene.toml").string());
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE("random seed " + std::to_string(seed));
+  std::mt19937 rng(seed);
+  const fs::path bad = fresh("flip");
+  fs::create_directories(bad);
+  int tried = 0;
+  for (int round = 0; round < 150; ++round) {
+    // Anywhere in the file (the digest block, HDF5's metadata, the data, the end), 1 to 64
+    // bytes, as the fault (64 bytes) and single-byte rot.
+    const bool is_ckpt = round % 2 == 0;
+    const std::string& orig = is_ckpt ? ckpt : snap;
+    std::uniform_int_distribution<std::size_t> at(0, orig.size() - 1);
+    std::uniform_int_distribution<std::size_t> len(1, 64);
+    const std::size_t off = at(rng), n = round % 3 == 0 ? 64 : len(rng);
+    const std::string f = (bad / (is_ckpt ? "checkpoint.h5" : "snap.h5")).string();
+    std::ofstream(f, std::ios::binary | std::ios::trunc) << damaged_copy(orig, off, n, rng);
+    ++tried;
+    SCOPED_TRACE((is_ckpt ? "checkpoint" : "snapshot") + std::string(", ") + std::to_string(n) +
+                 " bytes at offset " + std::to_string(off) + " of " + std::to_string(orig.size()));
+    if (is_ckpt) {
+      hf::Engine e;
+      hf::build_structure(s, e);
+      auto hc = hf::make_hopper_controller(s, e);
+      hf::RunCounters c;
+      EXPECT_THROW(hf::read_checkpoint(f, e, &*hc, c), hf::IoError);
+    } else {
+      EXPECT_THROW(hf::read_snapshot(f), hf::IoError);
+    }
+  }
+  // Truncated at any length, too.
+  for (std::size_t keep :
+       {std::size_t(0), std::size_t(100), std::size_t(600), ckpt.size() / 2, ckpt.size() - 1}) {
+    const std::string f = (bad / "checkpoint.h5").string();
+    std::ofstream(f, std::ios::binary | std::ios::trunc) << ckpt.substr(0, keep);
+    hf::Engine e;
+    hf::build_structure(s, e);
+    auto hc = hf::make_hopper_controller(s, e);
+    hf::RunCounters c;
+    EXPECT_THROW(hf::read_checkpoint(f, e, &*hc, c), hf::IoError) << "kept " << keep << " bytes";
+  }
+  // Control: the undamaged bytes, written the same way, read.
+  const std::string f = (bad / "checkpoint.h5").string();
+  std::ofstream(f, std::ios::binary | std::ios::trunc) << ckpt;
+  EXPECT_NO_THROW(checkpoint_step(bad.parent_path() / "straight"));
+  EXPECT_GT(tried, 100);
+}
+
+TEST(Reliability, CheckReportsSoundRunsAndNamesDamagedFiles) {
+  const fs::path& a = straight_run();
+  const Exit ok = check_dir(a);
+  ASSERT_TRUE(ok.exited && ok.code == 0) << ok;
+  // A damaged snapshot, a damaged row of the diagnostics record, a damaged previous checkpoint:
+  // each named, exit 1.
+  const fs::path b = copy_run(a, "check_damaged");
+  const auto snaps = hf::list_snapshots(b.string());
+  std::string bytes = slurp(snaps[3]);
+  bytes[bytes.size() / 2] ^= 0x10;
+  std::ofstream(snaps[3], std::ios::binary | std::ios::trunc) << bytes;
+  std::string diag = slurp(b / "diagnostics.csv");
+  diag[diag.size() / 3] = diag[diag.size() / 3] == '7' ? '8' : '7';
+  std::ofstream(b / "diagnostics.csv", std::ios::binary | std::ios::trunc) << diag;
+  std::string prev = slurp(b / "checkpoint.prev.h5");
+  prev[2000] ^= 0x01;
+  std::ofstream(b / "checkpoint.prev.h5", std::ios::binary | std::ios::trunc) << prev;
+  fs::remove(hf::list_snapshots(b.string())[5]);
+  // The report is on stdout (cli() discards it): through a shell.
+  const std::string cmd = std::string("'") + HOPPERFLOW_BINARY + "' check '" + b.string() +
+                          "' > '" + (base_dir() / "check_out.txt").string() + "' 2>&1";
+  EXPECT_EQ(std::system(cmd.c_str()) >> 8, 1);
+  const std::string report = slurp(base_dir() / "check_out.txt");
+  EXPECT_NE(report.find("DAMAGED  " + ("snapshot " + snaps[3])), std::string::npos) << report;
+  EXPECT_NE(report.find("DAMAGED  diagnostics.csv"), std::string::npos) << report;
+  EXPECT_NE(report.find("DAMAGED  checkpoint.prev.h5"), std::string::npos) << report;
+  EXPECT_NE(report.find("1 missing before"), std::string::npos) << report;
+  EXPECT_NE(report.find("ok       checkpoint.h5"), std::string::npos) << report;
+}
+
+TEST(Reliability, DamagedLatestCheckpointFallsBackToThePreviousAndResumesBitIdentical) {
+  const fs::path& a = straight_run();
+  for (const bool truncate : {false, true}) {
+    SCOPED_TRACE(truncate ? "truncated" : "64 bytes flipped");
+    const fs::path b = fresh(truncate ? "fallback_truncated" : "fallback_flipped");
+    const Exit h = run_until(hopper_scene_file(), b, kHopperT / 2);
+    ASSERT_TRUE(h.exited && h.code == 0) << h;
+    ASSERT_EQ(checkpoint_step(b), kHopperSteps / 2);
+    std::string bytes = slurp(b / "checkpoint.h5");
+    std::mt19937 rng(truncate ? 3 : 4);
+    bytes = truncate ? bytes.substr(0, bytes.size() / 3)
+                     : damaged_copy(bytes, bytes.size() / 2, 64, rng);
+    std::ofstream(b / "checkpoint.h5", std::ios::binary | std::ios::trunc) << bytes;
+    const Exit r = cli({"run", "--resume", b.string(), "--until", std::to_string(kHopperT), "-q"});
+    ASSERT_TRUE(r.exited && r.code == 0) << r;
+    EXPECT_NE(r.err.find("Resuming from the previous checkpoint"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("at t = 0.02 s"), std::string::npos) << r.err;
+    EXPECT_EQ(r.err.find("HDF5-DIAG"), std::string::npos) << "HDF5's own stack was printed";
+    EXPECT_TRUE(fs::exists(b / "checkpoint.damaged.h5"));
+    expect_runs_identical(a, b);
+    const Exit c = check_dir(b);
+    EXPECT_TRUE(c.exited && c.code == 0) << c;
+  }
+  // Both checkpoints damaged: one line of error, exit 2, nothing changed.
+  const fs::path d = fresh("fallback_both");
+  ASSERT_TRUE(run_until(hopper_scene_file(), d, kHopperT / 2).code == 0);
+  for (const char* f : {"checkpoint.h5", "checkpoint.prev.h5"}) {
+    const std::string bytes = slurp(d / f);
+    std::ofstream(d / f, std::ios::binary | std::ios::trunc) << bytes.substr(0, 1000);
+  }
+  const auto before = tree(d);
+  const Exit r = cli({"run", "--resume", d.string(), "-q"});
+  EXPECT_TRUE(r.exited && r.code == 2) << r;
+  EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;  // one line
+  EXPECT_NE(r.err.find("checkpoint.prev.h5"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("HDF5-DIAG"), std::string::npos) << r.err;
+  EXPECT_TRUE(tree(d) == before) << "a refused resume changed the run directory";
+}
+
+namespace {
+// Runs the hopper scene with the write at `fault` ("site:N") failing as a full disk would; it must
+// stop with exit 5 and one clear message, leave only sound files, and resume to the bit.
+void write_failure_then_resume(const std::string& fault, const std::string& name) {
+  SCOPED_TRACE("fault " + fault);
+  const fs::path& a = straight_run();
+  const fs::path b = fresh(name);
+  const Exit x = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q"},
+                     {"HOPPERFLOW_TEST_FAIL_WRITE=" + fault});
+  ASSERT_TRUE(x.exited && x.code == 5) << x;
+  EXPECT_NE(x.err.find("No space left on device"), std::string::npos) << x.err;
+  EXPECT_EQ(x.err.find("HDF5-DIAG"), std::string::npos) << x.err;
+  // No final name holds a partial file; a temporary file may not stay either.
+  for (const auto& e : fs::recursive_directory_iterator(b))
+    EXPECT_NE(e.path().extension(), ".tmp") << e.path();
+  if (!fs::exists(b / "scene.toml")) {
+    // The very first write failed: nothing of the run exists; it starts again.
+    EXPECT_TRUE(fs::is_empty(b)) << "a run that could not write its scene left files";
+    const Exit r = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q"});
+    ASSERT_TRUE(r.exited && r.code == 0) << r;
+  } else {
+    if (fs::exists(b / "checkpoint.h5")) {
+      const Exit c = check_dir(b);
+      EXPECT_TRUE(c.exited && c.code == 0) << "damaged files after the failure: " << c;
+      EXPECT_NE(slurp(b / "log.txt").find("No space left on device"), std::string::npos);
+    }
+    const Exit r = cli({"run", "--resume", b.string(), "-q"});
+    ASSERT_TRUE(r.exited && r.code == 0) << r;
+  }
+  expect_runs_identical(a, b);
+}
+}  // namespace
+
+TEST(Reliability, FailedWriteAtEachSiteStopsWithExitFiveAndResumesBitIdentical) {
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE("random seed " + std::to_string(seed));
+  std::mt19937 rng(seed);
+  auto pick = [&](int lo, int hi) { return std::uniform_int_distribution<int>(lo, hi)(rng); };
+  // The straight run makes 11 snapshots, 6 checkpoints, ~50 diagnostics and ~12 discharge rows,
+  // and 4 text files (scene.toml, run.json, diagnostics.csv's header, discharge.csv's header)
+  // before summary.json.
+  const std::vector<std::string> faults = {
+      "text:1",        // scene.toml: before anything exists
+      "text:3",        // a CSV header
+      "text:5",        // summary.json, at the very end
+      "checkpoint:1",  // the first checkpoint
+      "checkpoint:" + std::to_string(pick(2, 6)),
+      "snapshot:1",
+      "snapshot:" + std::to_string(pick(2, 11)),
+      "csv:" + std::to_string(pick(1, 60)),
+      "any:" + std::to_string(pick(1, 80)),
+  };
+  for (std::size_t k = 0; k < faults.size(); ++k)
+    write_failure_then_resume(faults[k], "wfail_" + std::to_string(k));
+}
+
+// A real full disk: a small tmpfs (where this process may mount one, i.e. as root), filled at a
+// moment that depends on its size; then the space returns (remount, larger) and the run resumes.
+TEST(Reliability, RealFullDiskStopsCleanlyAndResumesBitIdenticalOnceThereIsSpace) {
+  const fs::path& a = straight_run();
+  const fs::path mnt = fresh("tmpfs");
+  fs::create_directories(mnt);
+  std::uintmax_t run_bytes = 0;
+  for (const auto& e : fs::recursive_directory_iterator(a))
+    if (e.is_regular_file()) run_bytes += e.file_size();
+  std::random_device rd;
+  const unsigned seed = rd();
+  SCOPED_TRACE("random seed " + std::to_string(seed));
+  std::mt19937 rng(seed);
+  // Somewhere between a fifth and four fifths of what the run needs.
+  const std::uintmax_t size =
+      std::uniform_int_distribution<std::uintmax_t>(run_bytes / 5, run_bytes * 4 / 5)(rng);
+  const std::string mount = "mount -t tmpfs -o size=" + std::to_string(size) + " tmpfs '" +
+                            mnt.string() + "' 2>/dev/null";
+  if (std::system(mount.c_str()) != 0) GTEST_SKIP() << "cannot mount a tmpfs here (not root)";
+  struct Unmount {
+    fs::path m;
+    ~Unmount() { std::system(("umount '" + m.string() + "' 2>/dev/null").c_str()); }
+  } unmount{mnt};
+  SCOPED_TRACE("tmpfs of " + std::to_string(size) + " bytes for a run of " +
+               std::to_string(run_bytes));
+  const fs::path b = mnt / "run";
+  const Exit x = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q"});
+  ASSERT_TRUE(x.exited && x.code == 5) << x;
+  EXPECT_NE(x.err.find("No space left on device"), std::string::npos) << x.err;
+  if (fs::exists(b / "checkpoint.h5")) {
+    const Exit c = check_dir(b);
+    EXPECT_TRUE(c.exited && c.code == 0) << c;
+  }
+  const std::string grow =
+      "mount -o remount,size=" + std::to_string(4 * run_bytes) + " '" + mnt.string() + "'";
+  ASSERT_EQ(std::system(grow.c_str()), 0);
+  const Exit r = fs::exists(b / "scene.toml")
+                     ? cli({"run", "--resume", b.string(), "-q"})
+                     : cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q"});
+  ASSERT_TRUE(r.exited && r.code == 0) << r;
+  expect_runs_identical(a, b);
+}
+
+TEST(Reliability, Kill9OnTwoThreadsAtAnyMomentIncludingTheFirstCheckpointResumes) {
+  const fs::path& a = straight_run();  // one thread: two must give the same bits
+  const fs::path b = fresh("kill9_2t");
+  std::random_device rd;
+  const unsigned seed = rd();
+  std::mt19937 rng(seed);
+  SCOPED_TRACE("random seed " + std::to_string(seed));
+  const fs::path err = base_dir() / "kill9_2t_stderr.txt";
+  bool finished = false;
+  for (int round = 0; round < 5 && !finished; ++round) {
+    // The first kill comes early (0-150 ms: often before or during the first checkpoint).
+    const int ms = std::uniform_int_distribution<int>(0, round == 0 ? 150 : 900)(rng);
+    SCOPED_TRACE("round " + std::to_string(round) + ", kill after " + std::to_string(ms) + " ms");
+    const pid_t pid = fs::exists(b / "scene.toml")
+                          ? start({"run", "--resume", b.string(), "-q", "--threads", "2"}, err)
+                          : start({"run", hopper_scene_file().string(), "--out", b.string(), "-q",
+                                   "--threads", "2"},
+                                  err);
+    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+    ::kill(pid, SIGKILL);
+    const Exit x = finish(pid, err);
+    if (x.exited) {
+      ASSERT_EQ(x.code, 0) << x;
+      finished = true;
+    } else {
+      ASSERT_EQ(x.sig, SIGKILL) << x;
+    }
+    if (fs::exists(b / "checkpoint.h5")) {
+      expect_snapshots_readable(b);
+      EXPECT_NO_THROW(checkpoint_step(b));
+    }
+  }
+  if (!finished) {
+    const Exit r = fs::exists(b / "scene.toml")
+                       ? cli({"run", "--resume", b.string(), "-q", "--threads", "2"})
+                       : cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q",
+                              "--threads", "2"});
+    ASSERT_TRUE(r.exited && r.code == 0) << r;
+  }
+  expect_runs_identical(a, b);
+}
+
+TEST(Reliability, DurationsIntervalsAndCountsOutOfRangeNameTheKey) {
+  struct Case {
+    std::string from, to, says;
+  };
+  const std::vector<Case> cases = {
+      {"duration = 0.0005", "duration = 1e300", "[scene] duration = 1e+300 s"},
+      {"duration = 0.0005", "duration = 2e4", "more than the limit of 1e+10"},
+      {"snapshot_interval = 0.0001", "snapshot_interval = 1e300", "[output] snapshot_interval"},
+      {"duration = 0.0005", "duration = 2000", "would write 2e+07 files"},
+      {"[output]", "[output]\nvtk_interval = 1e-6", ""},  // control: allowed (500 files)
+      {"count = 27", "count = 200000000", "more than the limit of 1e+08"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.to);
+    const std::string toml = replace(kBoxScene, c.from, c.to);
+    const fs::path scene = write_file(base_dir() / "range.toml", toml);
+    const fs::path out = fresh("range_out");
+    if (c.says.empty()) {
+      EXPECT_NO_THROW(hf::load_scene(scene.string()));
+      continue;
+    }
+    const Exit x = cli({"run", scene.string(), "--out", out.string(), "-q"});
+    EXPECT_TRUE(x.exited && x.code == 2) << x;
+    EXPECT_NE(x.err.find(c.says), std::string::npos) << x.err;
+    EXPECT_FALSE(fs::exists(out)) << "a refused scene created its directory";
+  }
+  // --until beyond the limit names --until.
+  const fs::path scene = write_file(base_dir() / "range.toml", kBoxScene);
+  const fs::path out = fresh("range_until");
+  const Exit x = cli({"run", scene.string(), "--out", out.string(), "-q", "--until", "1e300"});
+  EXPECT_TRUE(x.exited && x.code == 2) << x;
+  EXPECT_NE(x.err.find("--until = 1e+300 s"), std::string::npos) << x.err;
+}

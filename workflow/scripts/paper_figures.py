@@ -1,9 +1,11 @@
 #!/usr/bin/python3
 """The paper's kinds of figure and its numbers from the study's analysed runs (issue 9).
 
-  python3 workflow/scripts/paper_figures.py [RESULTS_DIR] [OUT_DIR]
+  python3 workflow/scripts/paper_figures.py [RESULTS_DIR] [OUT_DIR] [ARCHIVE_DIR]
 
-RESULTS_DIR (default results) holds runs/<case>__<preset>/analysis/ (hopperflow analyze); OUT_DIR
+RESULTS_DIR (default results) holds runs/<case>__<preset>/analysis/ (hopperflow analyze),
+ARCHIVE_DIR (default docs/paper/data) the same numbers archived by the workflow (archive.smk)
+for the runs that RESULTS_DIR lacks; OUT_DIR
 (default docs/paper) gets:
   landscape.png        velocity field over (rho, phi), alpha = 60 deg, D = 8R, 16R, 24R
   profiles_alpha60.png v_c, v_w (log-log) and I_LMF(rho), alpha = 60 deg, every D
@@ -40,29 +42,41 @@ def read_csv(path):
     return out
 
 
-def load(results):
-    runs = {}
-    base = os.path.join(results, "runs")
-    for d in sorted(os.listdir(base)) if os.path.isdir(base) else []:
-        summ = os.path.join(base, d, "analysis", "summary.json")
-        if "__" not in d or not os.path.isfile(summ):
-            continue
-        name, preset = d.split("__", 1)
-        with open(summ) as f:
-            s = json.load(f)
-        an = os.path.join(base, d, "analysis")
-        r = {"name": name, "preset": preset, "summary": s, "dir": os.path.join(base, d),
-             "profiles": read_csv(os.path.join(an, "profiles.csv")),
-             "field": read_csv(os.path.join(an, "field.csv"))}
-        wf = os.path.join(base, d, "workflow.json")
+def load_run(d, an, runs):
+    """One analysed run: d is its name <case>__<preset>, an the folder of its summary.json,
+    profiles.csv and field.csv (results/runs/<run>/analysis/ or the archive's <run>/)."""
+    name, preset = d.split("__", 1)
+    with open(os.path.join(an, "summary.json")) as f:
+        s = json.load(f)
+    r = {"name": name, "preset": preset, "summary": s, "dir": an,
+         "profiles": read_csv(os.path.join(an, "profiles.csv")),
+         "field": read_csv(os.path.join(an, "field.csv"))}
+    for wf in (os.path.join(an, "workflow.json"), os.path.join(an, "..", "workflow.json")):
         if os.path.isfile(wf):
             with open(wf) as f:
                 w = json.load(f)
             r["wall_s"] = sum(x.get("wall_seconds", 0) or 0 for x in w.get("sessions", []))
-        m = MAIN.match(name)
-        if m:
-            r["alpha"], r["DR"] = int(m.group(1)), int(m.group(2))
-        runs[d] = r
+            break
+    m = MAIN.match(name)
+    if m:
+        r["alpha"], r["DR"] = int(m.group(1)), int(m.group(2))
+    runs[d] = r
+
+
+def load(results, archive=None):
+    """The runs analysed under RESULTS/runs/, and those archived under ARCHIVE/ (the workflow's
+    archive rule) that RESULTS lacks: a fresh checkout redraws the figures from the archive."""
+    runs = {}
+    base = os.path.join(results, "runs")
+    for d in sorted(os.listdir(base)) if os.path.isdir(base) else []:
+        an = os.path.join(base, d, "analysis")
+        if "__" in d and os.path.isfile(os.path.join(an, "summary.json")):
+            load_run(d, an, runs)
+    if archive and os.path.isdir(archive):
+        for d in sorted(os.listdir(archive)):
+            an = os.path.join(archive, d)
+            if "__" in d and d not in runs and os.path.isfile(os.path.join(an, "summary.json")):
+                load_run(d, an, runs)
     return runs
 
 
@@ -276,7 +290,8 @@ def main():
     results = sys.argv[1] if len(sys.argv) > 1 else "results"
     out = sys.argv[2] if len(sys.argv) > 2 else os.path.join("docs", "paper")
     os.makedirs(out, exist_ok=True)
-    runs = load(results)
+    archive = sys.argv[3] if len(sys.argv) > 3 else os.path.join("docs", "paper", "data")
+    runs = load(results, archive)
     if not runs:
         sys.exit(f"paper_figures: no analysed runs under {results}/runs")
     made = [landscape(runs, out)]

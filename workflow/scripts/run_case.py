@@ -167,6 +167,7 @@ def main():
     record = read_json(record_path)
     summary_path = run_dir / "summary.json"
     checkpoint = run_dir / "checkpoint.h5"
+    previous = run_dir / "checkpoint.prev.h5"  # the engine falls back to it when the latest is damaged
 
     if record is not None:
         if record.get("scene_sha256") != scene_sha or record.get("preset") != a.preset:
@@ -189,7 +190,7 @@ def main():
     if not done:
         threads = ["--threads", str(a.threads)]
         until = ["--until", repr(a.t_end)]
-        if checkpoint.exists():
+        if checkpoint.exists() or previous.exists():
             mode = "resume"
             if record is None:
                 log(f"error: {run_dir} holds a run (checkpoint.h5) not made by this workflow; "
@@ -234,10 +235,11 @@ def main():
                         "time_s_reached": summary.get("time_s") if summary else None})
         write_json_atomically(record_path, record)
         meaning = {0: "done", 2: "bad input", 3: "numerical blow-up (last good checkpoint kept)",
-                   4: "clog stop (on_clog = \"stop\")", 130: "interrupted (checkpoint written)"}
+                   4: "clog stop (on_clog = \"stop\")", 5: "write failed, e.g. disk full (resumable)",
+                   130: "interrupted (checkpoint written)"}
         log(f"engine exit {code} ({meaning.get(code, 'failed')}) after {wall:.1f} s")
         if code != 0:
-            if checkpoint.exists():
+            if checkpoint.exists() or previous.exists():
                 log(f"{run_dir} is kept; the next run of the workflow resumes it")
             return code
         if summary is None or summary.get("time_s", -1) < a.t_end - EPS_T:
