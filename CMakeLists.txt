@@ -14,6 +14,17 @@ set(CMAKE_CXX_FLAGS_RELEASE "-O3 -DNDEBUG")
 option(HOPPERFLOW_NATIVE "Compile with -march=native" OFF)
 option(HOPPERFLOW_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(HOPPERFLOW_BUILD_BENCH "Build the Google Benchmark suite" ON)
+# libFuzzer targets in fuzz/ (clang only; scripts/fuzz.sh): everything is built with
+# -fsanitize=fuzzer-no-link,address,undefined, the targets link -fsanitize=fuzzer.
+option(HOPPERFLOW_FUZZ "Build the libFuzzer targets of fuzz/ (clang)" OFF)
+if(HOPPERFLOW_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "HOPPERFLOW_FUZZ needs clang (CXX=clang++); this is ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(OpenMP REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
@@ -51,6 +62,10 @@ target_compile_definitions(hf_core PUBLIC HOPPERFLOW_SOURCE_DIR="${CMAKE_CURRENT
 add_executable(hopperflow src/main.cpp)
 target_link_libraries(hopperflow PRIVATE hf_core)
 set_target_properties(hopperflow PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+if(HOPPERFLOW_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 if(HOPPERFLOW_BUILD_TESTS)
   enable_testing()

@@ -13,6 +13,7 @@
 #include "config.hpp"
 #include "durable.hpp"
 #include "engine.hpp"
+#include "h5util.hpp"
 #include "scene.hpp"
 #include "snapshot_io.hpp"
 
@@ -209,6 +210,25 @@ void check_snapshots(const fs::path& dir, const SceneSpec& spec,
 }
 
 }  // namespace
+
+void verify_record(const std::string& dir, const std::string& name) {
+  const fs::path ckpt = fs::path(dir) / "checkpoint.h5";
+  const fs::path record = fs::path(dir) / name;
+  if (!fs::exists(ckpt) || !fs::exists(record)) return;
+  const std::string key = name == "discharge.csv" ? "discharge" : "diagnostics";
+  std::int64_t bytes = 0, crc = 0;
+  {
+    h5::Handle f = h5::open_file(ckpt.string());  // its digest verified
+    if (!h5::has_attr(f, key + "_crc32")) return;
+    bytes = h5::read_attr_int(f, key + "_bytes");
+    crc = h5::read_attr_int(f, key + "_crc32");
+  }
+  if (durable::crc32_of_prefix(record.string(), static_cast<std::uint64_t>(bytes)) !=
+      static_cast<std::uint32_t>(crc))
+    throw IoError(record.string() + ": damaged: its first " + std::to_string(bytes) +
+                  " bytes differ from what " + ckpt.string() +
+                  " recorded (CRC-32); 'hopperflow check " + dir + "' lists the damage");
+}
 
 int check_run_dir(const std::string& dir_s, std::ostream& out) {
   const fs::path dir(dir_s);

@@ -13,4 +13,9 @@ namespace hf {
 // when DIR is not a run directory.
 int check_run_dir(const std::string& dir, std::ostream& out);
 
+// For a reader of a run's CSV record (`name`: "discharge.csv" or "diagnostics.csv"): verifies
+// that the prefix the run's latest checkpoint covers has the CRC-32 it recorded. Does nothing
+// for a run without a checkpoint or one from before the CRCs. Throws IoError naming the file.
+void verify_record(const std::string& dir, const std::string& name);
+
 }  // namespace hf

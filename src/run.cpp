@@ -254,8 +254,7 @@ class Runner {
     if (spec_.output.checkpoint_wall_interval > 0)
       m << " or " << spec_.output.checkpoint_wall_interval << " s of wall time";
     if (!damaged_.empty()) m << ". The damaged file is kept as checkpoint.damaged.h5";
-    fallback_note_ = m.str();
-    std::cerr << fallback_note_ << '\n';
+    fallback_note_ = m.str();  // said (log and stderr) once the run directory is open
   }
 
   // The CSV rows that the checkpoint covers must be the ones it saw: a damaged record is found

@@ -1737,3 +1737,19 @@ TEST(Reliability, DurationsIntervalsAndCountsOutOfRangeNameTheKey) {
   EXPECT_TRUE(x.exited && x.code == 2) << x;
   EXPECT_NE(x.err.find("--until = 1e+300 s"), std::string::npos) << x.err;
 }
+
+TEST(Reliability, AnalyzeRefusesADamagedDischargeRecord) {
+  const fs::path& a = straight_run();
+  const fs::path b = copy_run(a, "analyze_damaged");
+  std::string rec = slurp(b / "discharge.csv");
+  const std::size_t at = rec.find('\n', rec.size() / 2) - 1;  // the last digit of a row
+  rec[at] = rec[at] == '1' ? '2' : '1';
+  std::ofstream(b / "discharge.csv", std::ios::binary | std::ios::trunc) << rec;
+  const Exit x = cli({"analyze", b.string()});
+  EXPECT_TRUE(x.exited && x.code != 0) << x;
+  EXPECT_NE(x.err.find("discharge.csv: damaged"), std::string::npos) << x;
+  // Control: the undamaged copy passes this check (whatever the analysis says of so short a run).
+  const fs::path c = copy_run(a, "analyze_sound");
+  const Exit y = cli({"analyze", c.string()});
+  EXPECT_EQ(y.err.find("damaged"), std::string::npos) << y;
+}

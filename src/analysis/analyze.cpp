@@ -15,6 +15,7 @@
 #include "analysis/fit.hpp"
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
+#include "check.hpp"
 #include "snapshot_io.hpp"
 
 namespace hf {
@@ -334,6 +335,7 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
 
   // ---- discharge record -----------------------------------------------------------------
   const std::string discharge_path = (fs::path(o.dir) / "discharge.csv").string();
+  verify_record(o.dir, "discharge.csv");  // the rows the checkpoint covers are the run's
   const std::vector<DischargeEvent> events = read_discharge_csv(discharge_path);
   if (events.empty()) warnings.push_back("no discharge.csv (or no events): no discharge rate");
 
