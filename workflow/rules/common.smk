@@ -18,10 +18,28 @@ def _study_error(msg):
     raise ValueError(f"study config: {msg}")
 
 
+def _turnover_t_end(cfg):
+    """Per-case t_end from the file that workflow/scripts/turnover.py writes (config key
+    t_end_file, default config/turnover.yaml; absent = none): the time by which the hopper's
+    grains have turned over once at the case's measured discharge rate."""
+    import yaml
+
+    p = _repo_path(cfg.get("t_end_file", "config/turnover.yaml"))
+    if not p.is_file():
+        return {}
+    with open(p) as f:
+        data = yaml.safe_load(f) or {}
+    t = data.get("t_end") or {}
+    if not isinstance(t, dict) or not all(isinstance(v, (int, float)) for v in t.values()):
+        _study_error(f"{p}: 't_end' must map case names to times in s")
+    return {str(k): float(v) for k, v in t.items()}
+
+
 def _resolve_cases(cfg):
     known = {"name", "scene", "preset", "t_end", "t_start", "threads", "mem_mb", "runtime",
              "analyze_options", "label"}
     cases = {}
+    turnover = _turnover_t_end(cfg)
     if not isinstance(cfg.get("cases"), list) or not cfg["cases"]:
         _study_error("'cases' must be a non-empty list of {name, scene, ...}")
     for c in cfg["cases"]:
@@ -49,6 +67,8 @@ def _resolve_cases(cfg):
             "runtime": int(c.get("runtime", cfg.get("runtime", 1440))),
             "analyze_options": [str(o) for o in c.get("analyze_options", cfg.get("analyze_options", []) or [])],
         }
+        # a longer t_end for one turnover of the hopper's grains wins (never a shorter one)
+        r["t_end"] = max(r["t_end"], turnover.get(name, 0.0))
         if r["preset"] not in ("paper", "fast"):
             _study_error(f"case {name}: preset must be 'paper' or 'fast', not {r['preset']!r}")
         if not 0 <= r["t_start"] < r["t_end"]:
