@@ -111,18 +111,36 @@ void write_array(hid_t file, const std::string& name, hid_t type, const void* da
              "create dataset " + name);
   if (rows > 0 && H5Dwrite(set, type, H5S_ALL, H5S_ALL, H5P_DEFAULT, data) < 0)
     throw IoError("HDF5: cannot write dataset " + name + reason());
+  set.close("dataset " + name);  // a close that fails (its filters run here) is an error too
 }
 
 std::uint64_t rows_of(hid_t file, const std::string& name, std::uint64_t cols) {
   if (H5Lexists(file, name.c_str(), H5P_DEFAULT) <= 0) throw IoError("missing dataset " + name);
   Handle set(H5Dopen2(file, name.c_str(), H5P_DEFAULT), H5Dclose, "open dataset " + name);
   Handle space(H5Dget_space(set), H5Sclose, "get dataspace of " + name);
+  // hopperflow writes rank 1 (one column) or rank 2 (rows x columns); any other rank (a scalar,
+  // or 3 dimensions, which would not fit dims[]) is a damaged or foreign file.
+  const int nd = H5Sget_simple_extent_ndims(space);
+  if (nd != 1 && nd != 2)
+    throw IoError("dataset " + name + " has " + std::to_string(nd) +
+                  " dimensions, expected 1 or 2" + reason());
   hsize_t dims[2] = {0, 1};
-  const int nd = H5Sget_simple_extent_dims(space, dims, nullptr);
+  H5Sget_simple_extent_dims(space, dims, nullptr);
   const std::uint64_t c = nd == 2 ? dims[1] : 1;
   if (c != cols)
     throw IoError("dataset " + name + " has " + std::to_string(c) + " columns, expected " +
                   std::to_string(cols));
+  // The caller allocates rows x cols elements: a size field damaged to a huge number must be an
+  // error, not an allocation of terabytes. What the file stores bounds what it can hold (deflate
+  // packs at most about 1032:1; 4096 allows for that and for small datasets left unwritten).
+  Handle type(H5Dget_type(set), H5Tclose, "get type of " + name);
+  const double bytes = static_cast<double>(dims[0]) * static_cast<double>(c) *
+                       static_cast<double>(H5Tget_size(type));
+  const double stored = static_cast<double>(H5Dget_storage_size(set));
+  if (bytes > 4096.0 * stored + (1 << 20))
+    throw IoError("dataset " + name + " claims " + std::to_string(dims[0]) + " rows (" +
+                  std::to_string(bytes) + " bytes) but stores " + std::to_string(stored) +
+                  " bytes: damaged");
   return dims[0];
 }
 

@@ -9,6 +9,7 @@
 #include "check.hpp"
 #include "h5util.hpp"
 #include "run.hpp"
+#include "xdmf.hpp"
 
 int main(int argc, char** argv) {
   // OpenMP threads that busy-wait without bound at the step's barriers collapse when another
@@ -74,6 +75,13 @@ int main(int argc, char** argv) {
       "anything is damaged");
   chk->add_option("dir", check_dir, "run directory")->required()->check(CLI::ExistingDirectory);
 
+  std::string xdmf_dir;
+  CLI::App* xdmf = app.add_subcommand(
+      "xdmf",
+      "write DIR/snapshots.xmf, the XDMF index of a run's snapshots (ParaView opens it "
+      "as one time series; run writes it at its end)");
+  xdmf->add_option("dir", xdmf_dir, "run directory")->required()->check(CLI::ExistingDirectory);
+
   hf::analysis::register_analysis_commands(app);
 
   try {
@@ -119,5 +127,18 @@ int main(int argc, char** argv) {
   }
   if (exp->parsed()) return hf::export_csv_command(export_dir, export_out);
   if (chk->parsed()) return hf::check_run_dir(check_dir, std::cout);
+  if (xdmf->parsed()) {
+    try {
+      const std::size_t n = hf::write_xdmf_index(xdmf_dir);
+      std::cerr << "wrote " << xdmf_dir << "/snapshots.xmf (" << n << " snapshots)\n";
+      return 0;
+    } catch (const hf::durable::WriteError& e) {
+      std::cerr << "error: " << e.what() << '\n';
+      return 5;
+    } catch (const std::runtime_error& e) {
+      std::cerr << "error: " << e.what() << '\n';
+      return 2;
+    }
+  }
   return 0;
 }

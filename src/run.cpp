@@ -25,6 +25,7 @@
 #include "scene.hpp"
 #include "snapshot_io.hpp"
 #include "step_profile.hpp"
+#include "xdmf.hpp"
 
 namespace hf {
 namespace fs = std::filesystem;
@@ -517,6 +518,7 @@ class Runner {
           checkpoint();
         if (g_signal.load() != 0) {
           checkpoint();
+          write_xdmf_index(dir_.string());
           say("interrupted (signal " + std::to_string(g_signal.load()) +
               ") at t = " + std::to_string(e_.time()) +
               " s; checkpoint written. Continue with: hopperflow run "
@@ -530,11 +532,15 @@ class Runner {
           last_progress = std::chrono::steady_clock::now();
         }
       }
+      // The end state is always on disk: a duration that is not a whole number of snapshot
+      // intervals ends with one more snapshot, off the interval's grid.
+      if (e_.step_count % snap_every != 0) write_outputs(true, false, false);
       // The end state is checkpointed unless a checkpoint was just written at this step (so the
       // previous checkpoint stays an earlier state to fall back to).
       if (last_ckpt_step_ != e_.step_count) checkpoint();
       progress(true);
       write_summary(code);
+      write_xdmf_index(dir_.string());
     } catch (const NumericalBlowup& b) {
       say(std::string("error: ") + b.what(), true);
       say("the last good checkpoint is " + (dir_ / "checkpoint.h5").string() +

@@ -1753,3 +1753,79 @@ TEST(Reliability, AnalyzeRefusesADamagedDischargeRecord) {
   const Exit y = cli({"analyze", c.string()});
   EXPECT_EQ(y.err.find("damaged"), std::string::npos) << y;
 }
+
+// =============================================================================================
+// Files users' tools open: the XDMF index, the end state.
+
+TEST(RunFiles, EndStateIsWrittenAndXdmfIndexListsEverySnapshotWithItsTime) {
+  // 0.00053 s is not a whole number of 0.0001 s snapshot intervals: the end state comes as one
+  // more snapshot, at the last step.
+  const std::string toml = replace(kBoxScene, "duration = 0.0005", "duration = 0.00053");
+  const fs::path scene = write_file(base_dir() / "endstate.toml", toml);
+  const fs::path out = fresh("endstate");
+  const Exit x = cli({"run", scene.string(), "--out", out.string(), "-q"});
+  ASSERT_TRUE(x.exited && x.code == 0) << x;
+  const auto snaps = hf::list_snapshots(out.string());
+  ASSERT_EQ(snaps.size(), 7u);  // 0, 0.1, ..., 0.5 ms and the end, 0.53 ms
+  const hf::Snapshot last = hf::read_snapshot(snaps.back());
+  EXPECT_EQ(last.step, 530);
+  // The index: well-formed XML (Python's parser), one grid per snapshot file with its time.
+  ASSERT_TRUE(fs::exists(out / "snapshots.xmf"));
+  const fs::path listing = base_dir() / "xmf_listing.txt";
+  const std::string py =
+      "python3 -c \"import sys, xml.etree.ElementTree as E\n"
+      "r = E.parse(sys.argv[1]).getroot()\n"
+      "for g in r.iter('Grid'):\n"
+      "  t = g.find('Time')\n"
+      "  if t is None: continue\n"
+      "  items = [d.text for d in g.iter('DataItem')]\n"
+      "  print(t.get('Value'), g.find('Topology').get('NumberOfElements'), ' '.join(items))\n\" '" +
+      (out / "snapshots.xmf").string() + "' > '" + listing.string() + "'";
+  ASSERT_EQ(std::system(py.c_str()), 0) << "snapshots.xmf is not well-formed XML";
+  std::istringstream in(slurp(listing));
+  std::string line;
+  std::size_t k = 0;
+  while (std::getline(in, line)) {
+    ASSERT_LT(k, snaps.size()) << line;
+    const hf::Snapshot s = hf::read_snapshot(snaps[k]);
+    std::istringstream ls(line);
+    double t = 0;
+    std::size_t n = 0;
+    std::string pos, radius, id, vel, omega;
+    ls >> t >> n >> pos >> radius >> id >> vel >> omega;
+    EXPECT_EQ(t, s.time) << line;
+    EXPECT_EQ(n, s.size()) << line;
+    const std::string file = "snapshots/" + fs::path(snaps[k]).filename().string();
+    EXPECT_EQ(pos, file + ":/position");
+    EXPECT_EQ(radius, file + ":/radius");
+    EXPECT_EQ(id, file + ":/id");
+    EXPECT_EQ(vel, file + ":/velocity");
+    EXPECT_EQ(omega, file + ":/angular_velocity");
+    ++k;
+  }
+  EXPECT_EQ(k, snaps.size());
+  // ParaView's own XDMF reader loads it (where ParaView is installed: Debian's paraview).
+  if (std::system("command -v pvpython > /dev/null 2>&1") != 0) {
+    std::cout << "[ note ] pvpython not installed: ParaView's reader not tried\n";
+    return;
+  }
+  const std::string pv =
+      "pvpython -c \"from paraview.simple import *\n"
+      "r = XDMFReader(FileNames=['" +
+      (out / "snapshots.xmf").string() +
+      "'])\n"
+      "r.UpdatePipeline(max(r.TimestepValues))\n"
+      "d = servermanager.Fetch(r)\n"
+      "import sys\n"
+      "b = d.GetBlock(0) if d.IsA('vtkMultiBlockDataSet') else d\n"
+      "print(len(r.TimestepValues), b.GetNumberOfPoints(),"
+      " b.GetPointData().GetArray('velocity').GetNumberOfComponents())\n\" > '" +
+      listing.string() + "' 2>/dev/null";
+  ASSERT_EQ(std::system(pv.c_str()), 0) << "ParaView could not load snapshots.xmf";
+  std::istringstream pin(slurp(listing));
+  std::size_t steps = 0, points = 0, comps = 0;
+  pin >> steps >> points >> comps;
+  EXPECT_EQ(steps, snaps.size());
+  EXPECT_EQ(points, last.size());
+  EXPECT_EQ(comps, 3u);
+}
