@@ -35,5 +35,9 @@ PY
 for f in results/study_table.md results/figures/study.png results/compare/demo_alpha/compare.json; do
   [ -s "$work/$f" ] || { echo "mini_study: $f missing" >&2; exit 1; }
 done
-echo "mini_study: OK (table, figure and comparison of both cases)"
+# docs/python.md's example reads one of the runs with h5py and pandas (and checks what it reads)
+/usr/bin/python3 "$repo/docs/read_run.py" "$work/results/runs/demo_a45__fast"
+# every file of both runs is sound (hopperflow check)
+for r in "$work"/results/runs/*__fast; do "$repo/build/hopperflow" check "$r" > /dev/null; done
+echo "mini_study: OK (table, figure and comparison of both cases; Python reader; check)"
 [ "$keep" = 1 ] || rm -rf "$work"
