@@ -23,8 +23,13 @@
 #include "neighbor.hpp"
 #include "particles.hpp"
 
+#if defined(__clang__)
+// clang (the fuzz and ThreadSanitizer builds) has no prefer-vector-width in a target attribute.
+#define HF_TARGET_AVX512 __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw")))
+#else
 #define HF_TARGET_AVX512 \
   __attribute__((target("avx512f,avx512dq,avx512vl,avx512bw,prefer-vector-width=512")))
+#endif
 
 namespace hf::avx512 {
 

@@ -22,7 +22,15 @@ CC=clang CXX=clang++ cmake -S . -B build-fuzz -DHOPPERFLOW_FUZZ=ON -DCMAKE_BUILD
   { cat build-fuzz-configure.log; exit 1; }
 cmake --build build-fuzz -j"$(nproc)" --target $(printf 'fuzz_%s ' "${targets[@]}")
 echo "fuzz: built in $(( $(date +%s) - start )) s"
-export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:symbolize=1}"
+# allocator_may_return_null and -malloc_limit_mb: HDF5 asks malloc for sizes read from a damaged
+# file (terabytes) and handles the NULL as an error, which is right; our own readers check the
+# sizes first (h5util rows_of), and memory actually used stays bounded by -rss_limit_mb.
+# The HDF5 targets: digest (default) fuzzes the digest check and what passes it; deep also feeds
+# every mutation to HDF5's parser behind a resealed digest or as an older file without one
+# (fuzz/README.md: it finds crashes inside Debian's HDF5 1.10, not in hopperflow's code).
+export HF_FUZZ_HDF5="${HF_FUZZ_HDF5:-digest}"
+export ASAN_OPTIONS="${ASAN_OPTIONS:-detect_leaks=1:allocator_may_return_null=1:symbolize=1}"
+export LSAN_OPTIONS="${LSAN_OPTIONS:-suppressions=$PWD/fuzz/lsan.supp:print_suppressions=0}"
 export UBSAN_OPTIONS="${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}"
 failed=()
 for t in "${targets[@]}"; do
@@ -31,7 +39,7 @@ for t in "${targets[@]}"; do
   log="build-fuzz/fuzz_$t.log"
   t0=$(date +%s)
   if nice -n 5 "build-fuzz/fuzz/fuzz_$t" "$work" "fuzz/corpus/$t" -max_total_time="$secs" \
-      -timeout=10 -rss_limit_mb=2048 -max_len=65536 -print_final_stats=1 \
+      -timeout=10 -rss_limit_mb=2048 -malloc_limit_mb=1048576 -max_len=65536 -print_final_stats=1 \
       -artifact_prefix="$found/" > "$log" 2>&1; then
     execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
     cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1)

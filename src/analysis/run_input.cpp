@@ -23,6 +23,9 @@ double number_or(const nlohmann::json& j, const char* key, double fallback,
 
 }  // namespace
 
+static RunInfo interpret_run_info(const nlohmann::json& j, const std::string& dir,
+                                  const std::string& where);
+
 RunInfo read_run_info(const std::string& dir) {
   namespace fs = std::filesystem;
   if (!fs::is_directory(dir)) throw AnalysisError("run directory " + dir + " does not exist");
@@ -39,6 +42,17 @@ RunInfo read_run_info(const std::string& dir) {
     throw AnalysisError(path.string() + ": not valid JSON (" + e.what() + ")");
   }
   const std::string where = path.string();
+  // A value of the wrong JSON type (e.g. "format": 1, "gravity": ["a", 0, 0]) is nlohmann's
+  // type_error: reported like every other malformed run.json (found by fuzz/fuzz_run_json).
+  try {
+    return interpret_run_info(j, dir, where);
+  } catch (const nlohmann::json::exception& e) {
+    throw AnalysisError(where + ": a value of the wrong type (" + e.what() + ")");
+  }
+}
+
+static RunInfo interpret_run_info(const nlohmann::json& j, const std::string& dir,
+                                  const std::string& where) {
   if (!j.is_object()) throw AnalysisError(where + ": top level is not an object");
   RunInfo r;
   r.dir = dir;
