@@ -25,11 +25,9 @@ if(HOPPERFLOW_FUZZ)
                       -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=address,undefined)
 endif()
-# Sanitizer builds (scripts/sanitize.sh): e.g. -DHOPPERFLOW_SANITIZE=address,undefined (g++) or
-# thread (clang with LLVM's libomp); and the test sources to build into hf_tests (default all;
-# the ThreadSanitizer stage builds only tests/test_engine.cpp).
+# Sanitizer builds (scripts/sanitize.sh): -DHOPPERFLOW_SANITIZE=address,undefined (g++) or
+# thread (clang with LLVM's libomp; the stage builds only hf_engine_tests, below).
 set(HOPPERFLOW_SANITIZE "" CACHE STRING "Sanitizers for every target (-fsanitize=...), empty: none")
-set(HOPPERFLOW_TEST_SOURCES "" CACHE STRING "Test files for hf_tests (empty: all tests/*.cpp)")
 if(NOT HOPPERFLOW_SANITIZE STREQUAL "")
   add_compile_options(-fsanitize=${HOPPERFLOW_SANITIZE} -fno-sanitize-recover=all
                       -fno-omit-frame-pointer -g)
@@ -80,11 +78,10 @@ endif()
 if(HOPPERFLOW_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
-  if(HOPPERFLOW_TEST_SOURCES STREQUAL "")
-    file(GLOB HF_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
-  else()
-    set(HF_TEST_SOURCES ${HOPPERFLOW_TEST_SOURCES})
-  endif()
+  file(GLOB HF_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
+  # The engine tests alone (header-only kernels, no hf_core): the ThreadSanitizer stage.
+  add_executable(hf_engine_tests EXCLUDE_FROM_ALL tests/test_engine.cpp)
+  target_link_libraries(hf_engine_tests PRIVATE hf_kernels GTest::gtest_main)
   add_executable(hf_tests ${HF_TEST_SOURCES})
   target_link_libraries(hf_tests PRIVATE hf_core GTest::gtest_main)
   target_compile_definitions(hf_tests PRIVATE HOPPERFLOW_BINARY="$<TARGET_FILE:hopperflow>")

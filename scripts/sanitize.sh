@@ -5,8 +5,8 @@
 #         HOPPERFLOW_BINARY), the whole GoogleTest suite through ctest.
 #   tsan  clang, -fsanitize=thread with LLVM's OpenMP runtime (libomp) and its Archer tool, which
 #         tells ThreadSanitizer about OpenMP's barriers and worksharing (libgomp is not
-#         instrumented and gives false reports), into build-tsan/: only tests/test_engine.cpp, the
-#         engine tests that run 2 threads (1-vs-2-thread bit identity, AVX-512 on 2 threads, the
+#         instrumented and gives false reports), into build-tsan/: only hf_engine_tests
+#         (tests/test_engine.cpp on the header-only kernels), the engine tests that run 2 threads (1-vs-2-thread bit identity, AVX-512 on 2 threads, the
 #         kernels' worksharing loops).
 #   bash scripts/sanitize.sh [asan|tsan|all]    # default all
 set -euo pipefail
@@ -33,9 +33,9 @@ if [ "$stage" = tsan ] || [ "$stage" = all ]; then
   t0=$(date +%s)
   CC=clang CXX=clang++ cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=Debug \
     -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DCMAKE_C_FLAGS_DEBUG="-O1 -g" -DHOPPERFLOW_SANITIZE=thread \
-    -DHOPPERFLOW_TEST_SOURCES=tests/test_engine.cpp -DHOPPERFLOW_BUILD_BENCH=OFF \
+    -DHOPPERFLOW_BUILD_BENCH=OFF \
     > build-tsan-configure.log 2>&1 || { cat build-tsan-configure.log; exit 1; }
-  cmake --build build-tsan -j"$(nproc)" --target hf_tests
+  cmake --build build-tsan -j"$(nproc)" --target hf_engine_tests
   t1=$(date +%s)
   # Archer: LLVM's OpenMP tool for ThreadSanitizer (libomp-14-dev); it must be found, or the
   # barriers would look like races.
@@ -43,7 +43,7 @@ if [ "$stage" = tsan ] || [ "$stage" = all ]; then
   [ -f "$archer" ] || { echo "sanitize: $archer missing (apt-get install libomp-14-dev)" >&2; exit 1; }
   TSAN_OPTIONS="${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}" \
     OMP_TOOL_LIBRARIES="$archer" ARCHER_OPTIONS="${ARCHER_OPTIONS:-verbose=1}" \
-    OMP_WAIT_POLICY=passive build-tsan/hf_tests \
+    OMP_WAIT_POLICY=passive build-tsan/hf_engine_tests \
     --gtest_filter='EngineThreads.*:EngineIsa.*:EngineReferenceKernel.*'
   echo "sanitize: tsan: built in $(( t1 - t0 )) s, tests ran in $(( $(date +%s) - t1 )) s"
 fi
