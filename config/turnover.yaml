@@ -1,0 +1,25 @@
+# Written by workflow/scripts/turnover.py: per-case t_end (s) so that the steady window
+# holds at least one turnover of the hopper's grains. Rerun the script as cases are
+# analysed; the workflow reads this file (config key t_end_file).
+# a45_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a45_D8R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a45_D12R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a45_D16R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a45_D24R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D8R: W = 427.8 grains/s, 19992 grains in the hopper: 1 turnover needs t_end >= 47.74 s -> 48 s
+# a60_D12R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D16R: W = 3568.4 grains/s, 19958 grains in the hopper: 1 turnover needs t_end >= 6.59 s -> 7 s
+# a60_D24R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a75_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a75_D8R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a75_D12R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a75_D16R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a75_D24R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D8R_paper: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D8R_reinsert_top: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D8R_wall_E: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D8R_wall_mu_half: no analysed run with a discharge rate yet; keeps t_end 5.5
+t_end:
+  a60_D16R: 7.0
+  a60_D8R: 48.0
