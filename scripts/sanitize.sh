@@ -41,7 +41,8 @@ if [ "$stage" = tsan ] || [ "$stage" = all ]; then
   # barriers would look like races.
   archer=/usr/lib/llvm-14/lib/libarcher.so
   [ -f "$archer" ] || { echo "sanitize: $archer missing (apt-get install libomp-14-dev)" >&2; exit 1; }
-  TSAN_OPTIONS="${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1}" \
+  # tests/tsan.supp: only libomp's own pthread calls (it is not instrumented) are suppressed
+  TSAN_OPTIONS="${TSAN_OPTIONS:-halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/tests/tsan.supp}" \
     OMP_TOOL_LIBRARIES="$archer" ARCHER_OPTIONS="${ARCHER_OPTIONS:-verbose=1}" \
     OMP_WAIT_POLICY=passive build-tsan/hf_engine_tests \
     --gtest_filter='EngineThreads.*:EngineIsa.*:EngineReferenceKernel.*'
