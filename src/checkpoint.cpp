@@ -167,8 +167,8 @@ void read_checkpoint(const std::string& path, Engine& e, HopperController* hoppe
     std::vector<std::uint8_t> enabled;
     get(f, "walls_enabled", enabled);
     if (enabled.size() != static_cast<std::size_t>(e.walls.count()))
-      throw IoError("dataset walls_enabled has " + std::to_string(enabled.size()) +
-                    " rows for " + std::to_string(e.walls.count()) + " walls");
+      throw IoError("dataset walls_enabled has " + std::to_string(enabled.size()) + " rows for " +
+                    std::to_string(e.walls.count()) + " walls");
     for (int w = 0; w < e.walls.count(); ++w) {
       const int np = static_cast<int>(e.walls.planes.size());
       if (w < np)
