@@ -3,7 +3,6 @@
 #include <charconv>
 #include <cmath>
 #include <filesystem>
-#include <map>
 #include <optional>
 #include <sstream>
 #include <string_view>
@@ -14,6 +13,7 @@
 #include "durable.hpp"
 #include "engine.hpp"
 #include "h5util.hpp"
+#include "run.hpp"
 #include "scene.hpp"
 #include "snapshot_io.hpp"
 
@@ -161,8 +161,6 @@ void check_snapshots(const fs::path& dir, const SceneSpec& spec,
     r.damaged("snapshots/: no snapshot files");
     return;
   }
-  const std::int64_t every =
-      std::max<std::int64_t>(1, std::llround(spec.output.snapshot_interval / spec.engine.dt));
   std::optional<std::int64_t> first_index, prev_index, prev_step;
   std::size_t grains = 0, good = 0;
   for (const auto& f : files) {
@@ -184,7 +182,7 @@ void check_snapshots(const fs::path& dir, const SceneSpec& spec,
       if (grains == 0) grains = s.size();
       for (std::size_t k = 1; k < s.size(); ++k)
         if (s.id[k] <= s.id[k - 1]) throw IoError("grain ids not strictly increasing");
-      if (prev_step && s.step != *prev_step + every && s.step <= *prev_step)
+      if (prev_step && s.step <= *prev_step)
         throw IoError("step " + std::to_string(s.step) + " does not follow the previous one's " +
                       std::to_string(*prev_step));
       if (std::fabs(s.time - static_cast<double>(s.step) * spec.engine.dt) >
@@ -223,11 +221,8 @@ void verify_record(const std::string& dir, const std::string& name) {
     bytes = h5::read_attr_int(f, key + "_bytes");
     crc = h5::read_attr_int(f, key + "_crc32");
   }
-  if (durable::crc32_of_prefix(record.string(), static_cast<std::uint64_t>(bytes)) !=
-      static_cast<std::uint32_t>(crc))
-    throw IoError(record.string() + ": damaged: its first " + std::to_string(bytes) +
-                  " bytes differ from what " + ckpt.string() +
-                  " recorded (CRC-32); 'hopperflow check " + dir + "' lists the damage");
+  durable::verify_prefix(record.string(), static_cast<std::uint64_t>(bytes),
+                         static_cast<std::uint32_t>(crc), ckpt.string());
 }
 
 int check_run_dir(const std::string& dir_s, std::ostream& out) {
@@ -262,10 +257,8 @@ int check_run_dir(const std::string& dir_s, std::ostream& out) {
   if (fs::exists(dir / "checkpoint.damaged.h5"))
     r.note("checkpoint.damaged.h5: a damaged checkpoint that a resume set aside");
   check_snapshots(dir, spec, latest, r);
-  check_csv(dir / "diagnostics.csv",
-            "time,kinetic,elastic,potential,contacts,wall_contacts,max_overlap,rebuilds", 8, r, cps,
-            false);
-  if (spec.hopper) check_csv(dir / "discharge.csv", "time,reinserted,in_hopper", 3, r, cps, true);
+  check_csv(dir / "diagnostics.csv", kDiagnosticsHeader, 8, r, cps, false);
+  if (spec.hopper) check_csv(dir / "discharge.csv", kDischargeHeader, 3, r, cps, true);
   for (const auto& e : fs::recursive_directory_iterator(dir))
     if (e.path().extension() == ".tmp")
       r.note(fs::relative(e.path(), dir).string() +

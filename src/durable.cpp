@@ -232,4 +232,12 @@ std::uint32_t crc32_of_prefix(const std::string& path, std::uint64_t bytes) {
   return crc32(0, std::string_view(all).substr(0, bytes));
 }
 
+void verify_prefix(const std::string& path, std::uint64_t bytes, std::uint32_t want,
+                   const std::string& recorded_by) {
+  if (crc32_of_prefix(path, bytes) != want)
+    throw IoError(path + ": damaged: its first " + std::to_string(bytes) +
+                  " bytes differ from what " + recorded_by +
+                  " recorded (CRC-32); 'hopperflow check' lists the damage");
+}
+
 }  // namespace hf::durable

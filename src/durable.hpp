@@ -72,5 +72,9 @@ class AppendFile {
 
 // CRC-32 of the first `bytes` bytes of a file (throws IoError if it is shorter).
 std::uint32_t crc32_of_prefix(const std::string& path, std::uint64_t bytes);
+// Throws IoError ("PATH: damaged: ...") unless the first `bytes` bytes of the file have the CRC-32
+// `want` that `recorded_by` (e.g. the checkpoint) recorded.
+void verify_prefix(const std::string& path, std::uint64_t bytes, std::uint32_t want,
+                   const std::string& recorded_by);
 
 }  // namespace hf::durable

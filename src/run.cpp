@@ -211,10 +211,9 @@ class Runner {
       if (o_.until > 0) write_text_atomically(dir_ / "scene.toml", scene_to_toml(spec_));
     } else {
       write_text_atomically(dir_ / "run.json", run_json(spec_).dump(2) + "\n");
-      write_text_atomically(
-          dir_ / "diagnostics.csv",
-          "time,kinetic,elastic,potential,contacts,wall_contacts,max_overlap,rebuilds\n");
-      if (hopper_) write_text_atomically(dir_ / "discharge.csv", "time,reinserted,in_hopper\n");
+      write_text_atomically(dir_ / "diagnostics.csv", std::string(kDiagnosticsHeader) + "\n");
+      if (hopper_)
+        write_text_atomically(dir_ / "discharge.csv", std::string(kDischargeHeader) + "\n");
     }
     diag_.open((dir_ / "diagnostics.csv").string(), "csv");
     if (hopper_) discharge_.open((dir_ / "discharge.csv").string(), "csv");
@@ -262,14 +261,11 @@ class Runner {
   // before anything is appended to it.
   void verify_csv_prefixes() const {
     if (!c_.has_csv_crc32) return;  // a checkpoint from before the digests
-    auto check = [](const fs::path& p, std::uint64_t bytes, std::uint32_t want) {
-      if (durable::crc32_of_prefix(p.string(), bytes) != want)
-        throw IoError(p.string() + ": damaged: its first " + std::to_string(bytes) +
-                      " bytes differ from what the checkpoint recorded (CRC-32); 'hopperflow "
-                      "check' lists the damage");
-    };
-    check(dir_ / "diagnostics.csv", c_.diagnostics_bytes, c_.diagnostics_crc32);
-    if (hopper_) check(dir_ / "discharge.csv", c_.discharge_bytes, c_.discharge_crc32);
+    durable::verify_prefix((dir_ / "diagnostics.csv").string(), c_.diagnostics_bytes,
+                           c_.diagnostics_crc32, "the checkpoint");
+    if (hopper_)
+      durable::verify_prefix((dir_ / "discharge.csv").string(), c_.discharge_bytes,
+                             c_.discharge_crc32, "the checkpoint");
   }
 
   bool branch() const { return !o_.branch_from.empty(); }

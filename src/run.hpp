@@ -26,6 +26,11 @@ struct RunOptions {
   std::string preset;
 };
 
+// The headers of a run's CSV records (the writer here, `check` and the analysis read them).
+inline constexpr const char* kDiagnosticsHeader =
+    "time,kinetic,elastic,potential,contacts,wall_contacts,max_overlap,rebuilds";
+inline constexpr const char* kDischargeHeader = "time,reinserted,in_hopper";
+
 // Returns the process exit code: 0 done, 2 bad input, 3 numerical blow-up, 4 clog (stopped),
 // 130 interrupted (checkpoint written).
 int run_command(const RunOptions& o);
