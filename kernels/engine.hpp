@@ -78,7 +78,8 @@ HF_TARGET_AVX512 int finish_layer_avx512(ParticleArrays& P, NeighborList& nl, co
                                          WallContacts& W, const Mat& mat, double dt, Vec3 g, int L,
                                          bool next, Vec3* a_new, Vec3* w_new,
                                          StepProfile::Thread* prof) {
-  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new, prof);
+  return finish_layer_body<Law, kInt, Mat, true>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new,
+                                                 prof);
 }
 #endif
 

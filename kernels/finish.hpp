@@ -10,12 +10,14 @@
 #pragma once
 
 #include <cstdint>
+#include <type_traits>
 
 #include "forces.hpp"
 #include "integrators.hpp"
 #include "neighbor.hpp"
 #include "particles.hpp"
 #include "step_profile.hpp"
+#include "wall_avx512.hpp"
 #include "walls.hpp"
 
 namespace hf {
@@ -110,7 +112,9 @@ HF_INLINE void integrate_flat(const IntegratorArrays& r, std::size_t m, double d
   }
 }
 
-template <class Law, Integrator kInt, class Mat>
+// kSimdWalls: the wall contacts through the AVX-512 wall kernel (wall_avx512.hpp) where it
+// applies (one material, an explicit integrator); the caller is compiled for AVX-512.
+template <class Law, Integrator kInt, class Mat, bool kSimdWalls = false>
 HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
                                 WallContacts& W, const Mat& mat, double dt, Vec3 g, int L,
                                 bool next, Vec3* a_new, Vec3* w_new, StepProfile::Thread* prof) {
@@ -143,8 +147,13 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
       if constexpr (kRot) w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
     }
   } else {
-    for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
-      wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);
+#if defined(__x86_64__) && defined(__GNUC__)
+    if constexpr (kSimdWalls && std::is_same_v<Mat, UniformMaterial>)
+      avx512::wall_range<Law>(P, walls, W, mat, dt, W.layer_begin[L], W.layer_begin[L + 1]);
+    else
+#endif
+      for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
+        wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);
     profile_mark(prof, StepProfile::kWalls, t);
     for (std::size_t k = k0; k < k1; ++k) {
       a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;

@@ -294,6 +294,81 @@ struct PairConsts {
   double back;  // -1 / k_t, as CundallStrack computes it
 };
 
+// CundallStrack::force for 8 G contacts (the same operations): the tangential force F_t of the
+// lanes in contact (on), and their new springs and states written back to zeta and touching,
+// both zero for lanes apart. Shared by the pair and wall kernels.
+template <int G>
+HF_TARGET_AVX512 HF_INLINE void cundall_strack(const PairConsts& k, const Vd<G>& nx,
+                                               const Vd<G>& ny, const Vd<G>& nz, const Vd<G>& vx,
+                                               const Vd<G>& vy, const Vd<G>& vz, const Vd<G>& vn,
+                                               const Vd<G>& fn, const Mk<G>& on, Vec3* zeta,
+                                               std::uint8_t* touching, Vd<G>& ftx, Vd<G>& fty,
+                                               Vd<G>& ftz) {
+  const Vd<G> zero = set1<G>(0.0);
+  const Vd<G> vtx = sub(vx, mul(vn, nx)), vty = sub(vy, mul(vn, ny)), vtz = sub(vz, mul(vn, nz));
+  V3G<G> z0;
+  for (int g = 0; g < G; ++g) {
+    const V3 q = load_springs(zeta + 8 * g);
+    z0.x.v[g] = q.x;
+    z0.y.v[g] = q.y;
+    z0.z.v[g] = q.z;
+  }
+  const Vd<G> old_len2 = dot3(z0.x, z0.y, z0.z, z0.x, z0.y, z0.z);
+  const Vd<G> dz = dot3(z0.x, z0.y, z0.z, nx, ny, nz);
+  const Vd<G> tx = sub(z0.x, mul(dz, nx)), ty = sub(z0.y, mul(dz, ny)), tz = sub(z0.z, mul(dz, nz));
+  const Vd<G> new_len2 = dot3(tx, ty, tz, tx, ty, tz);
+  const Vd<G> scale = sqrt(div(old_len2, new_len2));
+  const Mk<G> turn = cmp<_CMP_GT_OQ>(old_len2, zero), keep = cmp<_CMP_GT_OQ>(new_len2, zero);
+  const Vd<G> dtv = set1<G>(k.dt);
+  // turn ? (keep ? scale t : 0) : zeta, then + dt v_t.
+  const Vd<G> sx = add(blend(turn, z0.x, maskz(keep, mul(scale, tx))), mul(dtv, vtx));
+  const Vd<G> sy = add(blend(turn, z0.y, maskz(keep, mul(scale, ty))), mul(dtv, vty));
+  const Vd<G> sz = add(blend(turn, z0.z, maskz(keep, mul(scale, tz))), mul(dtv, vtz));
+  const Vd<G> nkt = set1<G>(-k.kt), gt = set1<G>(k.gt);
+  const Vd<G> f0x = sub(mul(nkt, sx), mul(gt, vtx)), f0y = sub(mul(nkt, sy), mul(gt, vty)),
+              f0z = sub(mul(nkt, sz), mul(gt, vtz));
+  const Vd<G> f0_len2 = dot3(f0x, f0y, f0z, f0x, f0y, f0z);
+  const Mk<G> was_sliding = state_is<G>(touching, kSliding);
+  const Vd<G> mud = set1<G>(k.mud);
+  const Vd<G> limit = mul(blend(was_sliding, set1<G>(k.mus), mud), fn);
+  const Mk<G> stick = cmp<_CMP_LE_OQ>(f0_len2, mul(limit, limit));
+  const Vd<G> c = div(mul(mud, fn), sqrt(f0_len2));
+  const Vd<G> gx = mul(c, f0x), gy = mul(c, f0y), gz = mul(c, f0z);
+  const Vd<G> back = set1<G>(k.back);
+  ftx = blend(stick, gx, f0x);
+  fty = blend(stick, gy, f0y);
+  ftz = blend(stick, gz, f0z);
+  const Vd<G> zx = blend(stick, mul(back, add(gx, mul(gt, vtx))), sx);
+  const Vd<G> zy = blend(stick, mul(back, add(gy, mul(gt, vty))), sy);
+  const Vd<G> zz = blend(stick, mul(back, add(gz, mul(gt, vtz))), sz);
+  // Histories: the new spring and state in contact, none apart.
+  const Vd<G> ox = maskz(on, zx), oy = maskz(on, zy), oz = maskz(on, zz);
+  for (int g = 0; g < G; ++g) {
+    store_springs(zeta + 8 * g, ox.v[g], oy.v[g], oz.v[g]);
+    const __m512i state = _mm512_maskz_mov_epi64(
+        on.m[g], _mm512_mask_blend_epi64(stick.m[g], _mm512_set1_epi64(kSliding),
+                                         _mm512_set1_epi64(kSticking)));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(touching + 8 * g), _mm512_cvtepi64_epi8(state));
+  }
+}
+// Frictionless::force: the state of each lane, sticking in contact and apart otherwise; a
+// contact that ends loses its spring, as in the scalar kernels (a frictionless scene can start
+// from a frictional one's histories).
+template <int G>
+HF_TARGET_AVX512 HF_INLINE void frictionless_states(const Mk<G>& on, std::uint8_t* touching,
+                                                    Vec3* zeta) {
+  const Mk<G> apart = state_is<G>(touching, kApart);
+  for (int g = 0; g < G; ++g) {
+    const unsigned ended = 0xffu & ~(on.m[g] | apart.m[g]);
+    for (int l = 0; l < 8; ++l)
+      if (ended >> l & 1) zeta[8 * g + l] = Vec3{};
+  }
+  for (int g = 0; g < G; ++g) {
+    const __m512i state = _mm512_maskz_mov_epi64(on.m[g], _mm512_set1_epi64(kSticking));
+    _mm_storel_epi64(reinterpret_cast<__m128i*>(touching + 8 * g), _mm512_cvtepi64_epi8(state));
+  }
+}
+
 // One chunk of 8 G consecutive pairs starting at p0.
 template <bool kDamped, bool kFriction, bool kJac, int G>
 HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
@@ -401,43 +476,8 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
     }
   }
   if constexpr (kFriction) {
-    // CundallStrack::force.
-    const Vd<G> vtx = sub(vx, mul(vn, nx)), vty = sub(vy, mul(vn, ny)), vtz = sub(vz, mul(vn, nz));
-    V3G<G> z0;
-    for (int g = 0; g < G; ++g) {
-      const V3 q = load_springs(zeta + 8 * g);
-      z0.x.v[g] = q.x;
-      z0.y.v[g] = q.y;
-      z0.z.v[g] = q.z;
-    }
-    const Vd<G> old_len2 = dot3(z0.x, z0.y, z0.z, z0.x, z0.y, z0.z);
-    const Vd<G> dz = dot3(z0.x, z0.y, z0.z, nx, ny, nz);
-    const Vd<G> tx = sub(z0.x, mul(dz, nx)), ty = sub(z0.y, mul(dz, ny)),
-                tz = sub(z0.z, mul(dz, nz));
-    const Vd<G> new_len2 = dot3(tx, ty, tz, tx, ty, tz);
-    const Vd<G> scale = sqrt(div(old_len2, new_len2));
-    const Mk<G> turn = cmp<_CMP_GT_OQ>(old_len2, zero), keep = cmp<_CMP_GT_OQ>(new_len2, zero);
-    const Vd<G> dtv = set1<G>(k.dt);
-    // turn ? (keep ? scale t : 0) : zeta, then + dt v_t.
-    const Vd<G> sx = add(blend(turn, z0.x, maskz(keep, mul(scale, tx))), mul(dtv, vtx));
-    const Vd<G> sy = add(blend(turn, z0.y, maskz(keep, mul(scale, ty))), mul(dtv, vty));
-    const Vd<G> sz = add(blend(turn, z0.z, maskz(keep, mul(scale, tz))), mul(dtv, vtz));
-    const Vd<G> nkt = set1<G>(-k.kt), gt = set1<G>(k.gt);
-    const Vd<G> f0x = sub(mul(nkt, sx), mul(gt, vtx)), f0y = sub(mul(nkt, sy), mul(gt, vty)),
-                f0z = sub(mul(nkt, sz), mul(gt, vtz));
-    const Vd<G> f0_len2 = dot3(f0x, f0y, f0z, f0x, f0y, f0z);
-    const Mk<G> was_sliding = state_is<G>(touching, kSliding);
-    const Vd<G> mud = set1<G>(k.mud);
-    const Vd<G> limit = mul(blend(was_sliding, set1<G>(k.mus), mud), fn);
-    const Mk<G> stick = cmp<_CMP_LE_OQ>(f0_len2, mul(limit, limit));
-    const Vd<G> c = div(mul(mud, fn), sqrt(f0_len2));
-    const Vd<G> gx = mul(c, f0x), gy = mul(c, f0y), gz = mul(c, f0z);
-    const Vd<G> back = set1<G>(k.back);
-    const Vd<G> ftx = blend(stick, gx, f0x), fty = blend(stick, gy, f0y),
-                ftz = blend(stick, gz, f0z);
-    const Vd<G> zx = blend(stick, mul(back, add(gx, mul(gt, vtx))), sx);
-    const Vd<G> zy = blend(stick, mul(back, add(gy, mul(gt, vty))), sy);
-    const Vd<G> zz = blend(stick, mul(back, add(gz, mul(gt, vtz))), sz);
+    Vd<G> ftx, fty, ftz;
+    cundall_strack<G>(k, nx, ny, nz, vx, vy, vz, vn, fn, on, zeta, touching, ftx, fty, ftz);
     Fx = add(Fx, ftx);
     Fy = add(Fy, fty);
     Fz = add(Fz, ftz);
@@ -446,20 +486,8 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
                 cz = sub(mul(nx, fty), mul(ny, ftx));
     rows(maskz(on, mul(ai, cx)), maskz(on, mul(ai, cy)), maskz(on, mul(ai, cz)), Tir);
     rows(maskz(on, mul(aj, cx)), maskz(on, mul(aj, cy)), maskz(on, mul(aj, cz)), Tjr);
-    // Histories: the new spring and state in contact, none apart.
-    const Vd<G> ox = maskz(on, zx), oy = maskz(on, zy), oz = maskz(on, zz);
-    for (int g = 0; g < G; ++g) {
-      store_springs(zeta + 8 * g, ox.v[g], oy.v[g], oz.v[g]);
-      const __m512i state = _mm512_maskz_mov_epi64(
-          on.m[g], _mm512_mask_blend_epi64(stick.m[g], _mm512_set1_epi64(kSliding),
-                                           _mm512_set1_epi64(kSticking)));
-      _mm_storel_epi64(reinterpret_cast<__m128i*>(touching + 8 * g), _mm512_cvtepi64_epi8(state));
-    }
   } else {
-    for (int g = 0; g < G; ++g) {
-      const __m512i state = _mm512_maskz_mov_epi64(on.m[g], _mm512_set1_epi64(kSticking));
-      _mm_storel_epi64(reinterpret_cast<__m128i*>(touching + 8 * g), _mm512_cvtepi64_epi8(state));
-    }
+    frictionless_states<G>(on, touching, zeta);
   }
   __m256d Fr[kN];
   rows(maskz(on, Fx), maskz(on, Fy), maskz(on, Fz), Fr);

@@ -559,6 +559,101 @@ TEST(EngineIsa, Avx512AgreesWithPortableToTheBitFrictionless) {
   isa_agree(false, true);
 }
 
+// The AVX-512 wall kernel (kernels/wall_avx512.hpp) against wall_contact() one candidate at a
+// time, on the same input: 3000 grains scattered across the cone's face, its orifice rim and the
+// plug, with random motion, each a candidate of the cone and some also of the plug or of a
+// disabled plane, and random histories (apart, sticking, sliding). Forces, torques, springs and
+// states must agree to the bit. The candidates go in uneven ranges so that chunk tails are
+// covered too.
+template <class Law>
+void wall_kernel_agrees() {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (detect_isa() != Isa::kAvx512) GTEST_SKIP() << "this CPU has no AVX-512";
+  WallSet walls;
+  const double alpha = 60.0 * M_PI / 180.0, D = 0.04;
+  walls.cones.push_back({alpha, D, 0.3});
+  const double z_o = walls.cones[0].z_orifice();
+  walls.planes.push_back({{0, 0, z_o}, {0, 0, 1}});
+  walls.planes.push_back({{0, 0, 0.1}, {0, 0, -1}, 0, false});  // disabled
+  std::mt19937_64 g(2024);
+  ParticleArrays P;
+  WallContacts W;
+  const std::uint16_t cone = 2;
+  for (std::uint32_t k = 0; k < 3000; ++k) {
+    const double r = paper_radius(g), phi = uni(g, 0, 2 * M_PI);
+    // Heights from below the rim to well up the face. Half the grains overlap the face by
+    // 1e-8 to 1e-4 m (log-uniform), half stand up to r / 2 off it; the face normal has a
+    // radial part sin(alpha), and near the rim the gap is the edge's, whatever it is.
+    const double z = z_o + uni(g, -2 * kR, 0.05);
+    const double xi = uni(g, 0, 1) < 0.5 ? std::pow(10.0, uni(g, -8, -4)) : -uni(g, 0, 0.5 * r);
+    const double rho =
+        std::max(0.0, walls.cones[0].radius_at(std::max(z, z_o)) - (r - xi) / std::sin(alpha));
+    P.add(k, {rho * std::cos(phi), rho * std::sin(phi), z}, random_vec(g, 0.5),
+          random_vec(g, 100.0), r, kRho, 0);
+    const int extra = static_cast<int>(uni(g, 0, 4));  // 0, 1: cone only; 2: + plug; 3: + disabled
+    const std::uint16_t ws[3] = {0, 1, cone};
+    for (std::uint16_t w : ws) {
+      if ((w == 0 && extra != 2) || (w == 1 && extra != 3)) continue;
+      W.grain.push_back(k);
+      W.wall.push_back(w);
+      const int st = static_cast<int>(uni(g, 0, 3));
+      W.touching.push_back(static_cast<std::uint8_t>(st));
+      // springs of 1e-7 to 1e-3 m, so that some contacts slide at once
+      W.zeta.push_back(st == kApart ? Vec3{} : std::pow(10.0, uni(g, -7, -3)) * random_vec(g, 1.0));
+    }
+  }
+  const UniformMaterial mat{paper_pair()};
+  const double dt = 1e-6;
+  ParticleArrays A = P, B = P;
+  WallContacts WA = W, WB = W;
+  for (std::size_t c = 0; c < WA.size(); ++c)
+    wall_contact<Law>(A, walls, WA, mat, dt, c, A.force[WA.grain[c]], A.torque[WA.grain[c]]);
+  std::size_t c0 = 0;
+  for (std::size_t len : {5u, 8u, 13u, 64u, 77u, 200u}) {
+    const std::size_t stop = len < 200 ? c0 + WB.size() / 10 : WB.size();
+    while (c0 + len + 1 <= WB.size() && c0 < stop) {
+      avx512::wall_range<Law>(B, walls, WB, mat, dt, c0, c0 + len);
+      avx512::wall_range<Law>(B, walls, WB, mat, dt, c0 + len, c0 + len + 1);
+      c0 += len + 1;
+    }
+  }
+  avx512::wall_range<Law>(B, walls, WB, mat, dt, c0, WB.size());
+  std::size_t touching = 0, sliding = 0, plug = 0;
+  for (std::size_t c = 0; c < WA.size(); ++c) {
+    touching += WA.touching[c] != kApart;
+    sliding += WA.touching[c] == kSliding;
+    plug += WA.touching[c] != kApart && WA.wall[c] == 0;
+  }
+  std::printf(
+      "[ measured ] wall kernel: %zu candidates, %zu touching (%zu sliding, %zu on the plug)\n",
+      WA.size(), touching, sliding, plug);
+  EXPECT_GT(touching, WA.size() / 5);
+  EXPECT_GT(plug, 20u);
+  if (Law::TangentialLaw::kHasFriction) EXPECT_GT(sliding, 50u);
+  auto same = [](const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
+    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Vec3)) == 0;
+  };
+  EXPECT_TRUE(same(A.force, B.force));
+  EXPECT_TRUE(same(A.torque, B.torque));
+  EXPECT_TRUE(same(WA.zeta, WB.zeta));
+  EXPECT_TRUE(WA.touching == WB.touching);
+  double fmax = 0;
+  for (const Vec3& f : A.force) fmax = std::max(fmax, norm(f));
+  EXPECT_GT(fmax, 0.0);
+#else
+  GTEST_SKIP() << "x86-64 only";
+#endif
+}
+TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitPaperLaw) {
+  wall_kernel_agrees<PaperLaw>();
+}
+TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitNoDamping) {
+  wall_kernel_agrees<ContactLaw<HertzNormal<false>, CundallStrack>>();
+}
+TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitFrictionless) {
+  wall_kernel_agrees<ContactLaw<HertzNormal<true>, Frictionless>>();
+}
+
 // max_k |a_k - b_k| / max_k |b_k|, matching by id.
 double rel_dev(const ParticleArrays& A, const std::vector<Vec3>& a, const ParticleArrays& B,
                const std::vector<Vec3>& b) {
