@@ -2,6 +2,7 @@
 
 #include <toml++/toml.h>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -11,6 +12,7 @@
 #include <map>
 #include <set>
 #include <sstream>
+#include <stdexcept>
 
 namespace hf {
 namespace {
@@ -58,10 +60,16 @@ std::string node_text(const toml::node& n) {
 }
 
 // Reads one TOML table, remembering which keys were used so unknown keys can be rejected.
-class Reader {
+}  // namespace
+
+// `keys` are the keys the table may hold (its TableReader's): reading any other is a bug of
+// the reader (std::logic_error), so what is parsed and what is declared, and with it what the
+// README documents (tests/test_run.cpp, ConfigTables), cannot drift apart.
+class TomlReader {
  public:
-  Reader(const toml::table& t, std::string path, std::string file)
-      : t_(t), path_(std::move(path)), file_(std::move(file)) {}
+  TomlReader(const toml::table& t, std::string path, std::string file,
+             const std::vector<std::string>* keys = nullptr)
+      : t_(t), path_(std::move(path)), file_(std::move(file)), keys_(keys) {}
 
   std::string key(const std::string& k) const { return path_.empty() ? k : path_ + "." + k; }
 
@@ -77,10 +85,16 @@ class Reader {
   }
 
   const toml::node* get(const std::string& k) {
+    declared(k);
     used_.insert(k);
     return t_.get(k);
   }
-  bool has(const std::string& k) const { return t_.contains(k); }
+  bool has(const std::string& k) const {
+    declared(k);
+    return t_.contains(k);
+  }
+  // The table's line in the file (0 if unknown).
+  int line() const { return static_cast<int>(t_.source().begin.line); }
 
   double number(const std::string& k, double def) {
     const toml::node* n = get(k);
@@ -182,12 +196,20 @@ class Reader {
   const std::string& file() const { return file_; }
 
  private:
+  void declared(const std::string& k) const {
+    if (keys_ && std::find(keys_->begin(), keys_->end(), k) == keys_->end())
+      throw std::logic_error("the reader of [" + path_ + "] reads key '" + k +
+                             "', which its TableReader does not declare (config.cpp)");
+  }
   const toml::table& t_;
   std::string path_, file_;
+  const std::vector<std::string>* keys_;
   std::set<std::string> used_;
 };
 
-MaterialSpec read_material(Reader& r) {
+namespace {
+
+MaterialSpec read_material(TomlReader& r) {
   MaterialSpec m;
   m.name = r.string("name", "");
   if (m.name.empty()) r.fail("name", r.get("name"), "every material needs a non-empty name");
@@ -215,11 +237,10 @@ MaterialSpec read_material(Reader& r) {
     r.fail("k_t", r.get("k_t"),
            "must be > 0: the Cundall-Strack spring's stiffness (for grains without tangential "
            "forces set [physics] friction = false)");
-  r.finish();
   return m;
 }
 
-int material_index(Reader& r, const std::string& k, const std::vector<MaterialSpec>& mats) {
+int material_index(TomlReader& r, const std::string& k, const std::vector<MaterialSpec>& mats) {
   const std::string name = r.string(k, mats.empty() ? "" : mats[0].name);
   for (std::size_t i = 0; i < mats.size(); ++i)
     if (mats[i].name == name) return static_cast<int>(i);
@@ -239,6 +260,262 @@ PairParams combine(const MaterialSpec& a, const MaterialSpec& b) {
   return p;
 }
 
+namespace {
+
+// The readers of the scene's tables, one each; `r` is the table (one element of an array of
+// tables), `s` the scene read so far. Each table's checks are its reader's.
+
+void read_materials(TomlReader& r, SceneSpec& s) {
+  MaterialSpec m = read_material(r);
+  for (const MaterialSpec& other : s.materials)
+    if (other.name == m.name) r.fail("name", r.get("name"), "two materials share this name");
+  s.materials.push_back(m);
+  if (s.materials.size() > 255) r.fail("name", r.get("name"), "at most 255 materials");
+}
+
+void read_scene(TomlReader& r, SceneSpec& s) {
+  s.name = r.string("name", "scene");
+  const std::int64_t seed = r.integer("seed", 1);
+  if (seed < 0) r.fail("seed", r.get("seed"), "must be >= 0");
+  s.seed = static_cast<std::uint64_t>(seed);
+  s.preset = r.choice("preset", "none", {"none", "paper", "fast"});
+  if (s.preset == "none") s.preset.clear();
+  s.engine.dt = r.positive("dt", preset_dt(s.preset), "s");
+  if (s.engine.dt > 1e-3) r.fail("dt", r.get("dt"), "must be <= 1e-3 s for any DEM contact");
+  s.duration = r.positive("duration", 1.0, "s of simulated time");
+  s.engine.integrator =
+      integrator_from_name(r.choice("integrator", integrator_name(preset_integrator(s.preset)),
+                                    {"gear", "verlet", "implicit_damping"}));
+  s.allow_unstable_dt = r.boolean("allow_unstable_dt", false);
+  s.engine.gravity = r.vec("gravity", {0, 0, -10});
+  s.engine.skin = r.non_negative("skin", 0, "m; 0 = 0.2 mean radii");
+  const std::int64_t th = r.integer("threads", 0);
+  if (th < 0 || th > 1024) r.fail("threads", r.get("threads"), "must be in 0..1024 (0 = all)");
+  s.threads = static_cast<int>(th);
+  s.max_initial_overlap =
+      r.non_negative("max_initial_overlap", 0.05, "fraction of the smaller radius of a pair");
+  if (s.max_initial_overlap >= 0.2)
+    r.fail("max_initial_overlap", r.get("max_initial_overlap"),
+           "must be < 0.2: the run stops as a numerical blow-up when an overlap reaches 0.2 of "
+           "a grain radius");
+}
+
+void read_physics(TomlReader& r, SceneSpec& s) {
+  s.engine.normal_damping = r.boolean("normal_damping", true);
+  s.engine.friction = r.boolean("friction", true);
+}
+
+void read_output(TomlReader& r, SceneSpec& s) {
+  OutputSpec& o = s.output;
+  o.snapshot_interval = r.positive("snapshot_interval", o.snapshot_interval, "s");
+  o.diagnostics_interval = r.positive("diagnostics_interval", o.diagnostics_interval, "s");
+  o.vtk_interval = r.non_negative("vtk_interval", o.vtk_interval, "s; 0 = off");
+  o.checkpoint_interval = r.non_negative("checkpoint_interval", o.checkpoint_interval, "s");
+  o.checkpoint_wall_interval =
+      r.non_negative("checkpoint_wall_interval", o.checkpoint_wall_interval, "s wall clock");
+  o.progress_interval = r.positive("progress_interval", o.progress_interval, "s wall clock");
+  o.snapshot_single = r.choice("snapshot_precision", "double", {"double", "single"}) == "single";
+  const std::int64_t level = r.integer("snapshot_compression", o.snapshot_compression);
+  if (level < 0 || level > 9)
+    r.fail("snapshot_compression", r.get("snapshot_compression"),
+           "must be a deflate level 0-9 (0 = none)");
+  o.snapshot_compression = static_cast<int>(level);
+  for (const char* k : {"snapshot_interval", "diagnostics_interval"})
+    if (r.number(k, 1) < s.engine.dt) r.fail(k, r.get(k), "must be at least one time step dt");
+}
+
+void read_particle(TomlReader& r, SceneSpec& s) {
+  ParticleSpec p;
+  if (!r.has("position")) r.fail("position", nullptr, "missing (m)");
+  p.position = r.vec("position", {});
+  p.velocity = r.vec("velocity", {});
+  p.angular_velocity = r.vec("angular_velocity", {});
+  if (!r.has("radius")) r.fail("radius", nullptr, "missing (m)");
+  p.radius = r.positive("radius", 0, "m");
+  p.material = material_index(r, "material", s.materials);
+  p.line = r.line();
+  s.particles.push_back(p);
+}
+
+void read_packing(TomlReader& r, SceneSpec& s) {
+  PackingSpec p;
+  if (!r.has("file")) r.fail("file", nullptr, "missing: the path of the file holding the grains");
+  const std::string given = r.string("file", "");
+  if (given.empty()) r.fail("file", r.get("file"), "must be a non-empty path");
+  std::filesystem::path path(given);
+  if (path.is_relative()) path = std::filesystem::path(r.file()).parent_path() / path;
+  p.file = std::filesystem::absolute(path).lexically_normal().string();
+  p.format = r.choice("format", "auto", {"auto", "snapshot", "checkpoint", "csv", "lammps"});
+  p.material = material_index(r, "material", s.materials);
+  if (r.has("time")) {
+    p.time = r.number("time", 0);
+    if (p.format != "auto" && p.format != "csv")
+      r.fail("time", r.get("time"),
+             "applies only to CSV files (hopperflow export), which may hold several times");
+  }
+  p.velocities = r.boolean("velocities", true);
+  const bool has_bytes = r.has("bytes"), has_hash = r.has("fnv1a64");
+  if (has_bytes != has_hash)
+    r.fail(has_bytes ? "bytes" : "fnv1a64", r.get(has_bytes ? "bytes" : "fnv1a64"),
+           "give both bytes and fnv1a64 (the file's digest, which hopperflow writes into a "
+           "run's scene.toml) or neither");
+  if (has_bytes) {
+    PackingDigest d;
+    const std::int64_t bytes = r.integer("bytes", 0);
+    if (bytes < 0) r.fail("bytes", r.get("bytes"), "must be >= 0 (the file's size in bytes)");
+    d.bytes = static_cast<std::uint64_t>(bytes);
+    const std::string h = r.string("fnv1a64", "");
+    const auto res = std::from_chars(h.data(), h.data() + h.size(), d.fnv1a64, 16);
+    if (h.size() != 16 || res.ec != std::errc() || res.ptr != h.data() + h.size())
+      r.fail("fnv1a64", r.get("fnv1a64"), "must be 16 hexadecimal digits");
+    p.digest = d;
+  }
+  s.packing = p;
+}
+
+void read_lattice(TomlReader& r, SceneSpec& s) {
+  LatticeSpec l;
+  const std::int64_t count = r.integer("count", 0);
+  if (count <= 0) r.fail("count", r.get("count"), "must be a positive number of grains");
+  l.count = static_cast<std::size_t>(count);
+  l.radius = r.positive("radius", 0.005, "m");
+  l.radius_spread = r.non_negative("radius_spread", 0.0, "relative");
+  if (l.radius_spread >= 1) r.fail("radius_spread", r.get("radius_spread"), "must be < 1");
+  l.spacing = r.length("spacing", 3 * l.radius, l.radius);
+  if (l.spacing < 2 * l.radius * (1 + l.radius_spread))
+    r.fail("spacing", r.get("spacing"), "must be at least the largest grain diameter");
+  l.lo = r.vec("box_min", {});
+  l.hi = r.vec("box_max", {});
+  if (!(l.hi.x > l.lo.x && l.hi.y > l.lo.y && l.hi.z > l.lo.z))
+    r.fail("box_max", r.get("box_max"), "must exceed box_min in every coordinate");
+  l.velocity = r.non_negative("velocity", 0.0, "m/s");
+  l.material = material_index(r, "material", s.materials);
+  s.lattice = l;
+}
+
+void read_plane(TomlReader& r, SceneSpec& s) {
+  PlaneSpec p;
+  p.point = r.vec("point", {});
+  p.normal = r.vec("normal", {0, 0, 1});
+  const double len = norm(p.normal);
+  if (!(len > 0)) r.fail("normal", r.get("normal"), "must be a non-zero vector");
+  p.normal = (1.0 / len) * p.normal;
+  p.material = material_index(r, "material", s.materials);
+  s.planes.push_back(p);
+}
+
+void read_cone(TomlReader& r, SceneSpec& s) {
+  ConeSpec c;
+  c.alpha_deg = r.number("angle", 60);
+  if (!(c.alpha_deg > 0 && c.alpha_deg < 90))
+    r.fail("angle", r.get("angle"), "wall angle from the horizontal must be in (0, 90) degrees");
+  c.orifice = r.positive("orifice", 0.04, "m");
+  c.height = r.positive("height", 0.3, "m");
+  c.material = material_index(r, "material", s.materials);
+  s.cones.push_back(c);
+}
+
+void read_hopper(TomlReader& r, SceneSpec& s) {
+  HopperSpec h;
+  h.radius = r.positive("radius", h.radius, "m, mean grain radius R");
+  h.radius_spread = r.non_negative("radius_spread", h.radius_spread, "relative");
+  if (h.radius_spread >= 1) r.fail("radius_spread", r.get("radius_spread"), "must be < 1");
+  h.alpha_deg = r.number("angle", h.alpha_deg);
+  if (!(h.alpha_deg > 0 && h.alpha_deg < 90))
+    r.fail("angle", r.get("angle"), "wall angle from the horizontal must be in (0, 90) degrees");
+  if (!r.has("orifice")) r.fail("orifice", nullptr, "missing (m, or grain radii as \"8R\")");
+  h.orifice = r.length("orifice", 0, h.radius);
+  const double dmax = 2 * h.radius * (1 + h.radius_spread);
+  if (h.orifice <= dmax)
+    r.fail("orifice", r.get("orifice"),
+           "the orifice (" + fmt(h.orifice) + " m) must be wider than the largest grain (" +
+               fmt(dmax) + " m)");
+  if (!r.has("height")) r.fail("height", nullptr, "missing (m, or grain radii)");
+  h.height = r.length("height", 0, h.radius);
+  const std::int64_t n = r.integer("grains", 0);
+  if (n <= 0) r.fail("grains", r.get("grains"), "must be a positive number of grains");
+  h.grains = static_cast<std::size_t>(n);
+  h.material = material_index(r, "material", s.materials);
+  h.wall_material = material_index(r, "wall_material", s.materials);
+  h.lattice_spacing = r.length("lattice_spacing", 3 * h.radius, h.radius);
+  if (h.lattice_spacing < dmax)
+    r.fail("lattice_spacing", r.get("lattice_spacing"),
+           "must be at least the largest grain diameter (" + fmt(dmax) + " m)");
+  h.fill_velocity = r.non_negative("fill_velocity", h.fill_velocity, "m/s");
+  h.opening_time = r.non_negative("opening_time", h.opening_time, "s");
+  h.reinsertion_interval = r.positive("reinsertion_interval", h.reinsertion_interval, "s");
+  // Absent: "" here, resolved by the run (run.cpp): "surface" for a new scene, "top" for the
+  // scene.toml of a run made before the key existed, which reinserted on top.
+  h.reinsertion =
+      r.has("reinsertion") ? r.choice("reinsertion", "surface", {"surface", "top"}) : std::string();
+  h.clog_time = r.positive("clog_time", h.clog_time, "s");
+  h.stop_on_clog = r.choice("on_clog", "stop", {"stop", "continue"}) == "stop";
+  s.hopper = h;
+}
+
+// What an absent table means.
+void default_materials(TomlReader&, SceneSpec& s) {
+  s.materials.push_back(MaterialSpec{"paper"});  // the paper's material
+}
+void require_scene(TomlReader& top, SceneSpec&) {
+  top.fail("scene", nullptr,
+           "missing: every scene file needs a [scene] table with dt and duration");
+}
+
+}  // namespace
+
+const std::vector<TableReader>& scene_tables() {
+  // Materials first: other tables refer to them by name; [scene] before [output], whose
+  // intervals are checked against dt.
+  static const std::vector<TableReader> tables = {
+      {"material",
+       true,
+       {"name", "E", "Y", "nu", "density", "mu_s", "mu_d", "k_t", "gamma_t", "A"},
+       read_materials,
+       default_materials},
+      {"scene",
+       false,
+       {"name", "seed", "preset", "dt", "duration", "integrator", "allow_unstable_dt", "gravity",
+        "skin", "threads", "max_initial_overlap"},
+       read_scene,
+       require_scene},
+      {"physics", false, {"normal_damping", "friction"}, read_physics, nullptr},
+      {"output",
+       false,
+       {"snapshot_interval", "diagnostics_interval", "vtk_interval", "checkpoint_interval",
+        "checkpoint_wall_interval", "progress_interval", "snapshot_compression",
+        "snapshot_precision"},
+       read_output,
+       nullptr},
+      {"particle",
+       true,
+       {"position", "velocity", "angular_velocity", "radius", "material"},
+       read_particle,
+       nullptr},
+      {"packing",
+       false,
+       {"file", "format", "material", "time", "velocities", "bytes", "fnv1a64"},
+       read_packing,
+       nullptr},
+      {"lattice",
+       false,
+       {"count", "box_min", "box_max", "spacing", "radius", "radius_spread", "velocity",
+        "material"},
+       read_lattice,
+       nullptr},
+      {"plane", true, {"point", "normal", "material"}, read_plane, nullptr},
+      {"cone", true, {"angle", "orifice", "height", "material"}, read_cone, nullptr},
+      {"hopper",
+       false,
+       {"angle", "orifice", "height", "grains", "radius", "radius_spread", "material",
+        "wall_material", "lattice_spacing", "fill_velocity", "opening_time", "reinsertion_interval",
+        "reinsertion", "clog_time", "on_clog"},
+       read_hopper,
+       nullptr},
+  };
+  return tables;
+}
+
 SceneSpec parse_scene(const std::string& text, const std::string& file) {
   toml::table root;
   try {
@@ -250,230 +527,30 @@ SceneSpec parse_scene(const std::string& text, const std::string& file) {
   }
   SceneSpec s;
   s.source_path = file;
-  Reader top(root, "", file);
-
-  // Materials first: other tables refer to them by name.
-  if (const toml::array* mats = top.table_array("material")) {
-    for (std::size_t i = 0; i < mats->size(); ++i) {
-      Reader r(*(*mats)[i].as_table(), "material[" + std::to_string(i) + "]", file);
-      s.materials.push_back(read_material(r));
-      for (std::size_t j = 0; j < i; ++j)
-        if (s.materials[j].name == s.materials[i].name)
-          r.fail("name", r.get("name"), "two materials share this name");
-    }
-  } else {
-    s.materials.push_back(MaterialSpec{"paper"});  // the paper's material
-  }
-  if (s.materials.size() > 255) top.fail("material", nullptr, "at most 255 materials");
-
-  if (const toml::table* t = top.table("scene")) {
-    Reader r(*t, "scene", file);
-    s.name = r.string("name", "scene");
-    const std::int64_t seed = r.integer("seed", 1);
-    if (seed < 0) r.fail("seed", r.get("seed"), "must be >= 0");
-    s.seed = static_cast<std::uint64_t>(seed);
-    s.preset = r.choice("preset", "none", {"none", "paper", "fast"});
-    if (s.preset == "none") s.preset.clear();
-    s.engine.dt = r.positive("dt", preset_dt(s.preset), "s");
-    if (s.engine.dt > 1e-3) r.fail("dt", r.get("dt"), "must be <= 1e-3 s for any DEM contact");
-    s.duration = r.positive("duration", 1.0, "s of simulated time");
-    s.engine.integrator =
-        integrator_from_name(r.choice("integrator", integrator_name(preset_integrator(s.preset)),
-                                      {"gear", "verlet", "implicit_damping"}));
-    s.allow_unstable_dt = r.boolean("allow_unstable_dt", false);
-    s.engine.gravity = r.vec("gravity", {0, 0, -10});
-    s.engine.skin = r.non_negative("skin", 0, "m; 0 = 0.2 mean radii");
-    const std::int64_t th = r.integer("threads", 0);
-    if (th < 0 || th > 1024) r.fail("threads", r.get("threads"), "must be in 0..1024 (0 = all)");
-    s.threads = static_cast<int>(th);
-    s.max_initial_overlap =
-        r.non_negative("max_initial_overlap", 0.05, "fraction of the smaller radius of a pair");
-    if (s.max_initial_overlap >= 0.2)
-      r.fail("max_initial_overlap", r.get("max_initial_overlap"),
-             "must be < 0.2: the run stops as a numerical blow-up when an overlap reaches 0.2 of "
-             "a grain radius");
-    r.finish();
-  } else {
-    top.fail("scene", nullptr,
-             "missing: every scene file needs a [scene] table with dt and duration");
-  }
-
-  if (const toml::table* t = top.table("physics")) {
-    Reader r(*t, "physics", file);
-    s.engine.normal_damping = r.boolean("normal_damping", true);
-    s.engine.friction = r.boolean("friction", true);
-    r.finish();
-  }
-
-  if (const toml::table* t = top.table("output")) {
-    Reader r(*t, "output", file);
-    OutputSpec& o = s.output;
-    o.snapshot_interval = r.positive("snapshot_interval", o.snapshot_interval, "s");
-    o.diagnostics_interval = r.positive("diagnostics_interval", o.diagnostics_interval, "s");
-    o.vtk_interval = r.non_negative("vtk_interval", o.vtk_interval, "s; 0 = off");
-    o.checkpoint_interval = r.non_negative("checkpoint_interval", o.checkpoint_interval, "s");
-    o.checkpoint_wall_interval =
-        r.non_negative("checkpoint_wall_interval", o.checkpoint_wall_interval, "s wall clock");
-    o.progress_interval = r.positive("progress_interval", o.progress_interval, "s wall clock");
-    o.snapshot_single = r.choice("snapshot_precision", "double", {"double", "single"}) == "single";
-    const std::int64_t level = r.integer("snapshot_compression", o.snapshot_compression);
-    if (level < 0 || level > 9)
-      r.fail("snapshot_compression", r.get("snapshot_compression"),
-             "must be a deflate level 0-9 (0 = none)");
-    o.snapshot_compression = static_cast<int>(level);
-    for (const char* k : {"snapshot_interval", "diagnostics_interval"})
-      if (r.number(k, 1) < s.engine.dt) r.fail(k, r.get(k), "must be at least one time step dt");
-    r.finish();
-  }
-
-  if (const toml::array* ps = top.table_array("particle")) {
-    for (std::size_t i = 0; i < ps->size(); ++i) {
-      Reader r(*(*ps)[i].as_table(), "particle[" + std::to_string(i) + "]", file);
-      ParticleSpec p;
-      if (!r.has("position")) r.fail("position", nullptr, "missing (m)");
-      p.position = r.vec("position", {});
-      p.velocity = r.vec("velocity", {});
-      p.angular_velocity = r.vec("angular_velocity", {});
-      if (!r.has("radius")) r.fail("radius", nullptr, "missing (m)");
-      p.radius = r.positive("radius", 0, "m");
-      p.material = material_index(r, "material", s.materials);
-      p.line = static_cast<int>((*ps)[i].source().begin.line);
+  static const std::vector<std::string> table_names = [] {
+    std::vector<std::string> v;
+    for (const TableReader& t : scene_tables()) v.push_back(t.name);
+    return v;
+  }();
+  TomlReader top(root, "", file, &table_names);
+  for (const TableReader& t : scene_tables()) {
+    if (t.array) {
+      if (const toml::array* a = top.table_array(t.name)) {
+        for (std::size_t i = 0; i < a->size(); ++i) {
+          TomlReader r(*(*a)[i].as_table(), t.name + "[" + std::to_string(i) + "]", file, &t.keys);
+          t.read(r, s);
+          r.finish();
+        }
+        continue;
+      }
+    } else if (const toml::table* tb = top.table(t.name)) {
+      TomlReader r(*tb, t.name, file, &t.keys);
+      t.read(r, s);
       r.finish();
-      s.particles.push_back(p);
+      continue;
     }
+    if (t.absent) t.absent(top, s);
   }
-
-  if (const toml::table* t = top.table("packing")) {
-    Reader r(*t, "packing", file);
-    PackingSpec p;
-    if (!r.has("file")) r.fail("file", nullptr, "missing: the path of the file holding the grains");
-    const std::string given = r.string("file", "");
-    if (given.empty()) r.fail("file", r.get("file"), "must be a non-empty path");
-    std::filesystem::path path(given);
-    if (path.is_relative()) path = std::filesystem::path(file).parent_path() / path;
-    p.file = std::filesystem::absolute(path).lexically_normal().string();
-    p.format = r.choice("format", "auto", {"auto", "snapshot", "checkpoint", "csv", "lammps"});
-    p.material = material_index(r, "material", s.materials);
-    if (r.has("time")) {
-      p.time = r.number("time", 0);
-      if (p.format != "auto" && p.format != "csv")
-        r.fail("time", r.get("time"),
-               "applies only to CSV files (hopperflow export), which may hold several times");
-    }
-    p.velocities = r.boolean("velocities", true);
-    const bool has_bytes = r.has("bytes"), has_hash = r.has("fnv1a64");
-    if (has_bytes != has_hash)
-      r.fail(has_bytes ? "bytes" : "fnv1a64", r.get(has_bytes ? "bytes" : "fnv1a64"),
-             "give both bytes and fnv1a64 (the file's digest, which hopperflow writes into a "
-             "run's scene.toml) or neither");
-    if (has_bytes) {
-      PackingDigest d;
-      const std::int64_t bytes = r.integer("bytes", 0);
-      if (bytes < 0) r.fail("bytes", r.get("bytes"), "must be >= 0 (the file's size in bytes)");
-      d.bytes = static_cast<std::uint64_t>(bytes);
-      const std::string h = r.string("fnv1a64", "");
-      const auto res = std::from_chars(h.data(), h.data() + h.size(), d.fnv1a64, 16);
-      if (h.size() != 16 || res.ec != std::errc() || res.ptr != h.data() + h.size())
-        r.fail("fnv1a64", r.get("fnv1a64"), "must be 16 hexadecimal digits");
-      p.digest = d;
-    }
-    r.finish();
-    s.packing = p;
-  }
-
-  if (const toml::table* t = top.table("lattice")) {
-    Reader r(*t, "lattice", file);
-    LatticeSpec l;
-    const std::int64_t count = r.integer("count", 0);
-    if (count <= 0) r.fail("count", r.get("count"), "must be a positive number of grains");
-    l.count = static_cast<std::size_t>(count);
-    l.radius = r.positive("radius", 0.005, "m");
-    l.radius_spread = r.non_negative("radius_spread", 0.0, "relative");
-    if (l.radius_spread >= 1) r.fail("radius_spread", r.get("radius_spread"), "must be < 1");
-    l.spacing = r.length("spacing", 3 * l.radius, l.radius);
-    if (l.spacing < 2 * l.radius * (1 + l.radius_spread))
-      r.fail("spacing", r.get("spacing"), "must be at least the largest grain diameter");
-    l.lo = r.vec("box_min", {});
-    l.hi = r.vec("box_max", {});
-    if (!(l.hi.x > l.lo.x && l.hi.y > l.lo.y && l.hi.z > l.lo.z))
-      r.fail("box_max", r.get("box_max"), "must exceed box_min in every coordinate");
-    l.velocity = r.non_negative("velocity", 0.0, "m/s");
-    l.material = material_index(r, "material", s.materials);
-    r.finish();
-    s.lattice = l;
-  }
-
-  if (const toml::array* ws = top.table_array("plane")) {
-    for (std::size_t i = 0; i < ws->size(); ++i) {
-      Reader r(*(*ws)[i].as_table(), "plane[" + std::to_string(i) + "]", file);
-      PlaneSpec p;
-      p.point = r.vec("point", {});
-      p.normal = r.vec("normal", {0, 0, 1});
-      const double len = norm(p.normal);
-      if (!(len > 0)) r.fail("normal", r.get("normal"), "must be a non-zero vector");
-      p.normal = (1.0 / len) * p.normal;
-      p.material = material_index(r, "material", s.materials);
-      r.finish();
-      s.planes.push_back(p);
-    }
-  }
-
-  if (const toml::array* cs = top.table_array("cone")) {
-    for (std::size_t i = 0; i < cs->size(); ++i) {
-      Reader r(*(*cs)[i].as_table(), "cone[" + std::to_string(i) + "]", file);
-      ConeSpec c;
-      c.alpha_deg = r.number("angle", 60);
-      if (!(c.alpha_deg > 0 && c.alpha_deg < 90))
-        r.fail("angle", r.get("angle"),
-               "wall angle from the horizontal must be in (0, 90) degrees");
-      c.orifice = r.positive("orifice", 0.04, "m");
-      c.height = r.positive("height", 0.3, "m");
-      c.material = material_index(r, "material", s.materials);
-      r.finish();
-      s.cones.push_back(c);
-    }
-  }
-
-  if (const toml::table* t = top.table("hopper")) {
-    Reader r(*t, "hopper", file);
-    HopperSpec h;
-    h.radius = r.positive("radius", h.radius, "m, mean grain radius R");
-    h.radius_spread = r.non_negative("radius_spread", h.radius_spread, "relative");
-    if (h.radius_spread >= 1) r.fail("radius_spread", r.get("radius_spread"), "must be < 1");
-    h.alpha_deg = r.number("angle", h.alpha_deg);
-    if (!(h.alpha_deg > 0 && h.alpha_deg < 90))
-      r.fail("angle", r.get("angle"), "wall angle from the horizontal must be in (0, 90) degrees");
-    if (!r.has("orifice")) r.fail("orifice", nullptr, "missing (m, or grain radii as \"8R\")");
-    h.orifice = r.length("orifice", 0, h.radius);
-    const double dmax = 2 * h.radius * (1 + h.radius_spread);
-    if (h.orifice <= dmax)
-      r.fail("orifice", r.get("orifice"),
-             "the orifice (" + fmt(h.orifice) + " m) must be wider than the largest grain (" +
-                 fmt(dmax) + " m)");
-    if (!r.has("height")) r.fail("height", nullptr, "missing (m, or grain radii)");
-    h.height = r.length("height", 0, h.radius);
-    const std::int64_t n = r.integer("grains", 0);
-    if (n <= 0) r.fail("grains", r.get("grains"), "must be a positive number of grains");
-    h.grains = static_cast<std::size_t>(n);
-    h.material = material_index(r, "material", s.materials);
-    h.wall_material = material_index(r, "wall_material", s.materials);
-    h.lattice_spacing = r.length("lattice_spacing", 3 * h.radius, h.radius);
-    if (h.lattice_spacing < dmax)
-      r.fail("lattice_spacing", r.get("lattice_spacing"),
-             "must be at least the largest grain diameter (" + fmt(dmax) + " m)");
-    h.fill_velocity = r.non_negative("fill_velocity", h.fill_velocity, "m/s");
-    h.opening_time = r.non_negative("opening_time", h.opening_time, "s");
-    h.reinsertion_interval = r.positive("reinsertion_interval", h.reinsertion_interval, "s");
-    // Absent: "" here, resolved by the run (run.cpp): "surface" for a new scene, "top" for the
-    // scene.toml of a run made before the key existed, which reinserted on top.
-    h.reinsertion = r.has("reinsertion") ? r.choice("reinsertion", "surface", {"surface", "top"})
-                                         : std::string();
-    h.clog_time = r.positive("clog_time", h.clog_time, "s");
-    h.stop_on_clog = r.choice("on_clog", "stop", {"stop", "continue"}) == "stop";
-    r.finish();
-    s.hopper = h;
-  }
-
   top.finish();
   if (s.packing && s.hopper)
     top.fail("packing", nullptr,

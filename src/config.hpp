@@ -144,6 +144,20 @@ struct SceneSpec {
   OutputSpec output;
 };
 
+// One reader per TOML table of a scene file: its name ([name], or [[name]] when `array`), every
+// key it accepts (README's key tables document exactly these; a test checks both ways), the
+// function that reads one table into the scene, and what an absent table means (nullptr:
+// nothing). parse_scene() calls them in the list's order.
+class TomlReader;  // config.cpp: one TOML table, its keys checked
+struct TableReader {
+  std::string name;
+  bool array;
+  std::vector<std::string> keys;
+  void (*read)(TomlReader&, SceneSpec&);
+  void (*absent)(TomlReader&, SceneSpec&);
+};
+const std::vector<TableReader>& scene_tables();
+
 // Parses and validates a scene file. Throws ConfigError.
 SceneSpec load_scene(const std::string& path);
 SceneSpec parse_scene(const std::string& toml_text, const std::string& source_name);

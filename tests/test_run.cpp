@@ -588,6 +588,124 @@ std::vector<BadScene> bad_scenes() {
 
 }  // namespace
 
+// The scene parser's tables (config.cpp, scene_tables()) against README's key tables: every
+// documented key is parsed and every parsed key documented. README's "Scene files" section
+// names a table at the start of a heading or paragraph ("### `[scene]`", "`[[cone]]` — ...")
+// and lists its keys in the first column of the next table whose header starts "| key |".
+std::map<std::string, std::set<std::string>> readme_scene_keys() {
+  std::ifstream in(std::string(HOPPERFLOW_SOURCE_DIR) + "/README.md");
+  EXPECT_TRUE(in.good()) << "README.md not found";
+  std::map<std::string, std::set<std::string>> keys;
+  std::string line, table;
+  bool in_section = false, in_keys = false, paragraph_start = true;
+  while (std::getline(in, line)) {
+    if (line.rfind("## ", 0) == 0) in_section = line == "## Scene files";
+    if (!in_section) continue;
+    std::string rest = line.rfind("### ", 0) == 0 ? line.substr(4) : line;
+    if ((paragraph_start || line.rfind("### ", 0) == 0) && rest.rfind("`[", 0) == 0) {
+      std::string name;
+      for (char c : rest.substr(1))
+        if (c == '[')
+          continue;
+        else if (c == ']')
+          break;
+        else
+          name += c;
+      table = name;
+    }
+    if (line.rfind("| key |", 0) == 0) {
+      in_keys = !table.empty();
+    } else if (line.rfind("|", 0) == 0) {
+      if (in_keys && line.rfind("|---", 0) != 0) {
+        const std::string first = line.substr(1, line.find('|', 1) - 1);
+        for (std::size_t a = first.find('`'); a != std::string::npos; a = first.find('`', a + 1)) {
+          const std::size_t b = first.find('`', a + 1);
+          if (b == std::string::npos) break;
+          keys[table].insert(first.substr(a + 1, b - a - 1));
+          a = b;
+        }
+      }
+    } else {
+      in_keys = false;
+    }
+    paragraph_start = line.empty() || line.rfind("#", 0) == 0;
+  }
+  return keys;
+}
+
+TEST(ConfigTables, ReadmeDocumentsExactlyTheParsedKeys) {
+  const auto documented = readme_scene_keys();
+  std::set<std::string> tables;
+  for (const hf::TableReader& t : hf::scene_tables()) {
+    tables.insert(t.name);
+    SCOPED_TRACE("table " + t.name);
+    ASSERT_TRUE(documented.count(t.name)) << "README has no key table for [" << t.name << "]";
+    const std::set<std::string> parsed(t.keys.begin(), t.keys.end());
+    for (const std::string& k : parsed)
+      EXPECT_TRUE(documented.at(t.name).count(k)) << "parsed but not documented: " << k;
+    for (const std::string& k : documented.at(t.name))
+      EXPECT_TRUE(parsed.count(k)) << "documented but not parsed: " << k;
+  }
+  for (const auto& [name, ks] : documented)
+    EXPECT_TRUE(tables.count(name)) << "README documents [" << name << "], which nothing parses";
+  EXPECT_GE(documented.size(), 10u);
+}
+
+// Every declared key is really read by its table's reader: each in turn, given a value of no
+// key's type (an inline table) inside an otherwise valid table, must be refused by name with a
+// type error, never as an unknown key (which is what a declared key no reader reads would get).
+TEST(ConfigTables, EveryDeclaredKeyIsReadByItsReader) {
+  const std::map<std::string, std::string> minimal = {
+      {"material", "name = \"m\"\n"},
+      {"scene", "dt = 1e-6\nduration = 0.001\n"},
+      {"particle", "position = [0, 0, 0]\nradius = 0.005\n"},
+      {"packing", "file = \"grains.csv\"\n"},
+      {"lattice", "count = 8\nbox_min = [0, 0, 0]\nbox_max = [1, 1, 1]\n"},
+      {"hopper", "orifice = \"8R\"\nheight = 0.3\ngrains = 100\n"},
+  };
+  int checked = 0;
+  for (const hf::TableReader& t : hf::scene_tables()) {
+    for (const std::string& k : t.keys) {
+      // the table's minimal body without k, then k with the wrong type
+      std::string body, rest = minimal.count(t.name) ? minimal.at(t.name) : "";
+      std::istringstream lines(rest);
+      for (std::string l; std::getline(lines, l);)
+        if (l.rfind(k + " =", 0) != 0) body += l + "\n";
+      body += k + " = { wrong = 1 }\n";
+      const std::string head = t.array ? "[[" + t.name + "]]\n" : "[" + t.name + "]\n";
+      std::string scene = head + body;
+      if (t.name != "scene") scene += "[scene]\ndt = 1e-6\nduration = 0.001\n";
+      if (t.name != "particle") scene += "[[particle]]\nposition = [0, 0, 0]\nradius = 0.005\n";
+      const std::string where = "'" + t.name + (t.array ? "[0]." : ".") + k + "'";
+      SCOPED_TRACE(scene);
+      try {
+        hf::parse_scene(scene, "key.toml");
+        ADD_FAILURE() << "accepted " << where << " = { wrong = 1 }";
+      } catch (const hf::ConfigError& e) {
+        const std::string m = e.what();
+        EXPECT_NE(m.find(where), std::string::npos) << m;
+        EXPECT_EQ(m.find("unknown key"), std::string::npos) << m;
+      }
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 70);
+}
+
+// Every ready scene of profiles/ parses, and its readers read only declared keys (a reader that
+// reads an undeclared key throws std::logic_error).
+TEST(ConfigTables, EveryProfileParses) {
+  int n = 0;
+  for (const auto& e :
+       fs::recursive_directory_iterator(std::string(HOPPERFLOW_SOURCE_DIR) + "/profiles")) {
+    if (e.path().extension() != ".toml") continue;
+    SCOPED_TRACE(e.path().string());
+    EXPECT_NO_THROW(hf::load_scene(e.path().string()));
+    ++n;
+  }
+  EXPECT_GE(n, 15);
+}
+
 TEST(ConfigParse, GoodSceneParsesAndRoundTrips) {
   const hf::SceneSpec s = hf::parse_scene(kGoodHopper, "good.toml");
   ASSERT_TRUE(s.hopper);
