@@ -25,8 +25,10 @@
 #include "analysis/cli.hpp"
 #include "analysis/discharge.hpp"
 #include "analysis/fit.hpp"
+#include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
+#include "analysis/steady_window.hpp"
 #include "snapshot_io.hpp"
 
 namespace fs = std::filesystem;
@@ -369,6 +371,127 @@ TEST(AnalysisStats, MserFindsTheEndOfATransient) {
   EXPECT_TRUE(t.reached);
   EXPECT_GE(t.index, 40u);   // 2 time constants: still 13% below
   EXPECT_LE(t.index, 200u);  // and well before the end
+}
+
+// ---- the stages alone (docs/analysis.md) --------------------------------------------------
+// Stage 3, the steady window, on series made here: after the opening at 0.5 s the mean speed
+// relaxes from 6x its steady value with a time constant of 0.3 s (below the noise of 1 % by
+// 0.5 + 0.3 ln(500) = 2.4 s), the flux likewise; 1000 snapshots to 10 s.
+struct SteadyCase {
+  std::vector<double> t, speed, count, dt;
+};
+SteadyCase steady_case(std::size_t n, double t_end) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> N(0, 0.01);
+  SteadyCase c;
+  for (std::size_t k = 0; k < n; ++k) {
+    const double t = t_end * double(k + 1) / double(n);
+    const double relax = t > 0.5 ? 5 * std::exp(-(t - 0.5) / 0.3) : 0;
+    c.t.push_back(t);
+    c.speed.push_back(t > 0.5 ? (1 + relax) * (1 + N(rng)) : 0.0);
+    c.dt.push_back(k ? t - c.t[k - 1] : 0);
+    c.count.push_back(t > 0.5 ? 40 * (1 + relax) * (1 + N(rng)) * c.dt.back() : 0);
+  }
+  return c;
+}
+
+TEST(AnalysisStage, SteadyWindowFindsTheEndOfTheTransient) {
+  const SteadyCase c = steady_case(1000, 10);
+  const SteadyWindow w = find_steady_window({c.t, c.speed, c.count, c.dt}, {}, 0.5, {}, {});
+  ASSERT_EQ(w.indicators.size(), 2u);  // no discharge record: speed and flux
+  for (const Indicator& i : w.indicators) {
+    EXPECT_TRUE(i.used) << i.series;
+    EXPECT_TRUE(i.reached) << i.series;
+  }
+  EXPECT_TRUE(w.reached);
+  EXPECT_EQ(w.source, "auto");
+  EXPECT_TRUE(w.warnings.empty());
+  // 3 time constants (5 % above steady, 5 sigma of the noise) at least; well before the end.
+  EXPECT_GE(w.t_start, 0.5 + 3 * 0.3);
+  EXPECT_LE(w.t_start, 4.0);
+  EXPECT_DOUBLE_EQ(w.t_end, 10.0);
+  // [k0, k1) is exactly the snapshots inside the window.
+  ASSERT_LT(w.k0, w.k1);
+  EXPECT_GE(c.t[w.k0], w.t_start - 1e-12);
+  EXPECT_LT(c.t[w.k0 - 1], w.t_start - 1e-12);
+  EXPECT_EQ(w.k1, c.t.size());
+}
+
+TEST(AnalysisStage, SteadyWindowTakesTheUsersEndsAndRefusesEmptyOnes) {
+  const SteadyCase c = steady_case(1000, 10);
+  const SteadyWindow w = find_steady_window({c.t, c.speed, c.count, c.dt}, {}, 0.5, 3.0, 4.0);
+  EXPECT_EQ(w.source, "user");
+  EXPECT_EQ(w.k0, 299u);  // t = 3.00 is snapshot 299 (t_k = (k + 1) / 100)
+  EXPECT_EQ(w.k1, 400u);  // t = 4.00 is snapshot 399, the last inside
+  const SteadyWindow early = find_steady_window({c.t, c.speed, c.count, c.dt}, {}, 0.5, 0.2, {});
+  ASSERT_EQ(early.warnings.size(), 1u);
+  EXPECT_NE(early.warnings[0].find("before the orifice opens"), std::string::npos);
+  EXPECT_THROW(find_steady_window({c.t, c.speed, c.count, c.dt}, {}, 0.5, 4.0, 3.0), AnalysisError);
+  EXPECT_THROW(find_steady_window({c.t, c.speed, c.count, c.dt}, {}, 0.5, 4.001, 4.009),
+               AnalysisError);  // no snapshot inside
+}
+
+TEST(AnalysisStage, SteadyWindowWithTooFewSamplesKeepsTheSecondHalf) {
+  const SteadyCase c = steady_case(20, 2.5);  // 16 samples after the opening: MSER not used
+  const SteadyWindow w = find_steady_window({c.t, c.speed, c.count, c.dt}, {}, 0.5, {}, {});
+  for (const Indicator& i : w.indicators) EXPECT_FALSE(i.used) << i.series;
+  EXPECT_FALSE(w.reached);
+  EXPECT_DOUBLE_EQ(w.t_start, 0.5 * (0.5 + 2.5));
+  ASSERT_EQ(w.warnings.size(), 1u);
+  EXPECT_NE(w.warnings[0].find("not clearly reached"), std::string::npos);
+}
+
+// Stage 4, the ranges, on a pile made here: 60-degree cone, z_o = 0.04 m, d = 0.01 m; the free
+// surface at rho 0.30 m (centre) and 0.28 m (wall), the top grain at 0.32 m; coarse profiles
+// that fall as rho^-2 and, for the centre, turn up again above 0.25 m.
+TEST(AnalysisStage, RangesFollowThePileAndTheUpturn) {
+  HopperGeometry H;
+  H.alpha_deg = 60;
+  H.z_orifice_m = 0.04;
+  H.grain_radius_m = 0.005;
+  Regions R;
+  R.z_o = H.z_orifice_m;
+  R.phi_w = H.phi_wall();
+  R.d = 0.01;
+  R.center_w = R.wall_w = R.d;
+  const std::size_t S = 10;
+  std::vector<double> sc(S, 0.30), sw(S, 0.28), top(S, 0.32);
+  sc[3] = std::numeric_limits<double>::quiet_NaN();  // a snapshot without a centre surface
+  std::vector<std::vector<std::array<double, 4>>> coarse(S);
+  for (auto& bins : coarse)
+    for (int b = 0; b < 28; ++b) {
+      const double rho = R.z_o + (b + 0.5) * R.d;
+      const double v = 1e-3 / (rho * rho);
+      const double vc = rho > 0.25 ? v * (1 + 40 * (rho - 0.25)) : v;  // +12 % by 0.253 m
+      bins.push_back({100 * vc, 100, 100 * v, 100});
+    }
+  AnalyzeOptions o;
+  const Ranges g = find_ranges(o, H, R, {sc, sw, top, coarse, 2, S});
+  EXPECT_DOUBLE_EQ(g.surf_c, 0.30);
+  EXPECT_DOUBLE_EQ(g.surf_w, 0.28);
+  EXPECT_DOUBLE_EQ(g.rho_top, 0.32);
+  EXPECT_DOUBLE_EQ(g.surface, 0.28);
+  // Grid: from the orifice centre to half a diameter above the top grain, cells of one diameter.
+  EXPECT_DOUBLE_EQ(g.grid.rho_lo, 0.04);
+  EXPECT_DOUBLE_EQ(g.grid.drho, 0.01);
+  EXPECT_EQ(g.grid.nr, 29);  // ceil((0.325 - 0.04) / 0.01)
+  EXPECT_EQ(g.prof_bins, 29);
+  EXPECT_NEAR(g.grid.np * g.grid.dphi, R.phi_w, 1e-15);
+  // Fit range: from the rim + 3 d to the surface - 3 d, cut one bin below the centre's minimum.
+  EXPECT_NEAR(g.fit_lo, 0.04 / std::sin(H.alpha()) + 0.03, 1e-12);
+  EXPECT_TRUE(std::isfinite(g.upturn[0]));
+  EXPECT_FALSE(std::isfinite(g.upturn[1]));      // the wall profile only falls
+  EXPECT_NEAR(g.upturn[0], 0.245 - 0.01, 1e-9);  // the minimum's bin centre, less one d
+  EXPECT_DOUBLE_EQ(g.fit_hi, g.upturn[0]);
+  EXPECT_DOUBLE_EQ(g.mfi_lo, g.fit_lo);
+  EXPECT_DOUBLE_EQ(g.mfi_hi, g.fit_hi);
+  EXPECT_NEAR(g.bulk_lo, g.fit_lo + (g.fit_hi - g.fit_lo) / 3, 1e-15);
+  EXPECT_TRUE(g.warnings.empty());
+  // A user's fit end wins over the guard; no grain in the window is an error.
+  o.fit_rho_max = parse_length("0.2");
+  EXPECT_DOUBLE_EQ(find_ranges(o, H, R, {sc, sw, top, coarse, 2, S}).fit_hi, 0.2);
+  std::vector<double> none(S, std::numeric_limits<double>::quiet_NaN());
+  EXPECT_THROW(find_ranges(o, H, R, {sc, sw, none, coarse, 2, S}), AnalysisError);
 }
 
 TEST(AnalysisFit, RecoversExponentAndError) {

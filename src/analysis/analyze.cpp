@@ -13,8 +13,10 @@
 #include "analysis/csv.hpp"
 #include "analysis/field.hpp"
 #include "analysis/fit.hpp"
+#include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
+#include "analysis/steady_window.hpp"
 #include "check.hpp"
 #include "snapshot_io.hpp"
 
@@ -71,12 +73,6 @@ struct Pass1 {
   std::vector<std::vector<std::array<double, 4>>> coarse;
   double grain_mass = 0, mean_diameter = 0;
   std::size_t grains_first = 0;
-};
-
-struct Regions {
-  double z_o = 0, phi_w = 0, d = 0;
-  double center_w = 0, wall_w = 0, orifice_h = 0;
-  double phi_slack = 0;  // grains overlapping the wall go to the last phi bin
 };
 
 template <class F>
@@ -188,35 +184,6 @@ Pass1 first_pass(const std::vector<std::string>& files, const Regions& R) {
 }
 
 // --------------------------------------------------------------------------------------------
-// Steady state.
-struct Indicator {
-  std::string series;
-  double t_start = kNaN;
-  bool reached = false;
-  bool used = false;  // series long enough (>= 30 samples after opening) to decide
-  std::size_t samples = 0;
-};
-
-Indicator mser_indicator(const std::string& name, const std::vector<double>& t,
-                         const std::vector<double>& x, double t_open) {
-  Indicator ind;
-  ind.series = name;
-  std::vector<double> tt, xx;
-  for (std::size_t i = 0; i < t.size(); ++i)
-    if (t[i] > t_open && std::isfinite(x[i])) {
-      tt.push_back(t[i]);
-      xx.push_back(x[i]);
-    }
-  ind.samples = xx.size();
-  if (xx.size() < 30) return ind;  // MSER on fewer points truncates on noise
-  ind.used = true;
-  const std::size_t batch = std::clamp<std::size_t>(xx.size() / 40, 1, 5);
-  const Truncation tr = mser_truncation(xx, batch);
-  ind.reached = tr.reached;
-  ind.t_start = tt[std::min(tr.index, tt.size() - 1)];
-  return ind;
-}
-
 // Resamples (t, x) onto a uniform grid of step dt when the sampling is irregular.
 std::vector<double> uniform_series(const std::vector<double>& t, const std::vector<double>& x,
                                    double& dt, bool& resampled) {
@@ -341,157 +308,27 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
 
   // ---- steady window --------------------------------------------------------------------
   const double t_open = H.opening_time_s;
-  std::vector<Indicator> indicators;
-  {
-    indicators.push_back(mser_indicator("mean_speed", p1.t, p1.speed, t_open));
-    std::vector<double> flux(S, kNaN);
-    for (std::size_t k = 1; k < S; ++k)
-      if (p1.flux_dt[k] > 0) flux[k] = p1.flux_count[k] / p1.flux_dt[k];
-    indicators.push_back(mser_indicator("orifice_flux", p1.t, flux, t_open));
-    if (!events.empty()) {
-      const DischargeRate all = discharge_rate(events, t_open, -1e300, 1e300);
-      indicators.push_back(mser_indicator("reinsertion", all.t_hi, all.rate_series, t_open));
-    }
-  }
-  double t_start = t_open, t_end = p1.t.back();
-  bool steady_reached = true;
-  std::string steady_source = "auto";
-  bool any_indicator = false;
-  for (const Indicator& ind : indicators) {
-    if (!ind.used) continue;
-    any_indicator = true;
-    if (std::isfinite(ind.t_start)) t_start = std::max(t_start, ind.t_start);
-    if (!ind.reached) steady_reached = false;
-  }
-  if (!any_indicator) {
-    steady_reached = false;
-    // Too few samples to judge: keep the second half after opening.
-    t_start = std::max(t_open, 0.5 * (std::max(t_open, p1.t.front()) + p1.t.back()));
-  }
-  if (o.t_start) {
-    t_start = *o.t_start;
-    steady_source = "user";
-  }
-  if (o.t_end) {
-    t_end = *o.t_end;
-    steady_source = "user";
-  }
-  if (!steady_reached && steady_source == "auto")
-    warnings.push_back(
-        "steady state not clearly reached (MSER truncation in the second half of a series); "
-        "the second half is used - consider a longer run or --t-start");
-  if (!(t_end > t_start)) throw AnalysisError("empty steady window: t_end <= t_start");
-  if (t_start < t_open)
-    warnings.push_back("the window starts at " + fmt(t_start) + " s, before the orifice opens (" +
-                       fmt(t_open) + " s)");
-  std::size_t k0 = S, k1 = 0;
-  for (std::size_t k = 0; k < S; ++k)
-    if (p1.t[k] >= t_start - 1e-12 && p1.t[k] <= t_end + 1e-12) {
-      k0 = std::min(k0, k);
-      k1 = std::max(k1, k + 1);
-    }
-  if (k0 >= k1 || k1 - k0 < 2)
-    throw AnalysisError("the steady window [" + fmt(t_start) + ", " + fmt(t_end) + "] s holds " +
-                        std::to_string(k0 < k1 ? k1 - k0 : 0) +
-                        " snapshots; at least 2 are needed");
+  const SteadyWindow win = find_steady_window({p1.t, p1.speed, p1.flux_count, p1.flux_dt}, events,
+                                              t_open, o.t_start, o.t_end);
+  warnings.insert(warnings.end(), win.warnings.begin(), win.warnings.end());
+  const std::size_t k0 = win.k0, k1 = win.k1;
+  const double t_start = win.t_start, t_end = win.t_end;
+  const std::vector<Indicator>& indicators = win.indicators;
+  const bool steady_reached = win.reached;
+  const std::string& steady_source = win.source;
   const std::size_t used = k1 - k0;
 
   // ---- free surface, grid, ranges --------------------------------------------------------
-  std::vector<double> sc(p1.surf_c.begin() + k0, p1.surf_c.begin() + k1),
-      sw(p1.surf_w.begin() + k0, p1.surf_w.begin() + k1),
-      st(p1.rho_top.begin() + k0, p1.rho_top.begin() + k1);
-  auto finite_only = [](std::vector<double> v) {
-    v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }),
-            v.end());
-    return v;
-  };
-  const double surf_c = median(finite_only(sc));
-  const double surf_w = median(finite_only(sw));
-  std::vector<double> stf = finite_only(st);
-  const double rho_top = stf.empty() ? kNaN : *std::max_element(stf.begin(), stf.end());
-  if (!std::isfinite(rho_top))
-    throw AnalysisError("no grains inside the hopper (z >= z_orifice) in the steady window");
-
-  PolarGrid grid;
-  grid.rho_lo = o.rho_min.set() ? o.rho_min.metres(d) : H.rho_orifice_axis();
-  const double rho_hi_req = o.rho_max.set() ? o.rho_max.metres(d) : rho_top + 0.5 * d;
-  if (!(rho_hi_req > grid.rho_lo)) throw AnalysisError("--rho-max must exceed --rho-min");
-  if (o.rho_bins > 0 && o.rho_cell.set())
-    throw AnalysisError("give either --rho-bins or --rho-cell, not both");
-  if (o.rho_bins > 0) {
-    grid.nr = o.rho_bins;
-    grid.drho = (rho_hi_req - grid.rho_lo) / grid.nr;
-  } else {
-    grid.drho = o.rho_cell.set() ? o.rho_cell.metres(d) : d;
-    if (!(grid.drho > 0)) throw AnalysisError("--rho-cell must be positive");
-    grid.nr =
-        std::max(1, static_cast<int>(std::ceil((rho_hi_req - grid.rho_lo) / grid.drho - 1e-9)));
-  }
-  if (grid.nr > 100000) throw AnalysisError("grid too fine (more than 100000 rho bins)");
-  if (o.phi_bins > 0) {
-    grid.np = o.phi_bins;
-  } else {
-    const double rho_mid = grid.rho_lo + 0.5 * grid.nr * grid.drho;
-    grid.np = std::max(12, static_cast<int>(std::lround(R.phi_w * rho_mid / grid.drho)));
-  }
-  grid.dphi = R.phi_w / grid.np;
-
-  const double prof_bin = o.profile_bin.set() ? o.profile_bin.metres(d) : grid.drho;
-  if (!(prof_bin > 0)) throw AnalysisError("--profile-bin must be positive");
-  const int prof_bins = std::max(
-      1, static_cast<int>(
-             std::ceil((grid.rho_lo + grid.nr * grid.drho - grid.rho_lo) / prof_bin - 1e-9)));
-
-  const double surface = std::isfinite(std::min(surf_c, surf_w))
-                             ? std::min(surf_c, surf_w)
-                             : (std::isfinite(surf_c) ? surf_c : rho_top);
-  const double fit_lo =
-      o.fit_rho_min.set() ? o.fit_rho_min.metres(d) : H.rho_orifice_wall() + 3 * d;
-  // Upturn guard: above the pile, grains falling from the reinsertion are fast again. The fit
-  // range ends one bin below the minimum of a coarse profile (steady snapshots) when the profile
-  // rises by more than 10 % above that minimum further up.
-  double upturn[2] = {kNaN, kNaN};
-  {
-    std::vector<std::array<double, 4>> tot;
-    for (std::size_t k = k0; k < k1; ++k) {
-      if (p1.coarse[k].size() > tot.size()) tot.resize(p1.coarse[k].size(), {0, 0, 0, 0});
-      for (std::size_t b = 0; b < p1.coarse[k].size(); ++b)
-        for (int q = 0; q < 4; ++q) tot[b][q] += p1.coarse[k][b][q];
-    }
-    for (int r = 0; r < 2; ++r) {
-      double vmin_r = kNaN, rmin_r = kNaN;
-      bool rises = false;
-      for (std::size_t b = 0; b < tot.size(); ++b) {
-        const double rho_b = R.z_o + (double(b) + 0.5) * R.d;
-        const double n = tot[b][2 * r + 1];
-        if (rho_b < fit_lo || n < o.min_samples) continue;
-        const double v = tot[b][2 * r] / n;
-        if (!(v >= vmin_r)) {
-          vmin_r = v;
-          rmin_r = rho_b;
-          rises = false;
-        } else if (v > 1.1 * vmin_r) {
-          rises = true;
-        }
-      }
-      if (rises) upturn[r] = rmin_r - R.d;
-    }
-  }
-  double fit_hi = o.fit_rho_max.set() ? o.fit_rho_max.metres(d) : surface - 3 * d;
-  if (!o.fit_rho_max.set())
-    for (double u : upturn)
-      if (std::isfinite(u)) fit_hi = std::min(fit_hi, u);
-  if (!(fit_hi > fit_lo))
-    warnings.push_back("fit range is empty (rho " + fmt(fit_lo) + " .. " + fmt(fit_hi) +
-                       " m): the pile is too shallow for the default; set --fit-rho-min/max");
-  const double mfi_lo = o.mfi_rho_min.set() ? o.mfi_rho_min.metres(d) : fit_lo;
-  const double mfi_hi = o.mfi_rho_max.set() ? o.mfi_rho_max.metres(d) : fit_hi;
-  const double mfi_cw = o.mfi_center_width.set() ? o.mfi_center_width.metres(d) : R.center_w;
-  const double mfi_ww = o.mfi_wall_width.set() ? o.mfi_wall_width.metres(d) : R.wall_w;
-  const double bulk_lo =
-      o.bulk_rho_min.set() ? o.bulk_rho_min.metres(d) : fit_lo + (fit_hi - fit_lo) / 3;
-  const double bulk_hi =
-      o.bulk_rho_max.set() ? o.bulk_rho_max.metres(d) : fit_lo + 2 * (fit_hi - fit_lo) / 3;
+  Ranges rg = find_ranges(o, H, R, {p1.surf_c, p1.surf_w, p1.rho_top, p1.coarse, k0, k1});
+  warnings.insert(warnings.end(), rg.warnings.begin(), rg.warnings.end());
+  const PolarGrid& grid = rg.grid;
+  const double surf_c = rg.surf_c, surf_w = rg.surf_w, rho_top = rg.rho_top, surface = rg.surface;
+  const double prof_bin = rg.prof_bin;
+  const int prof_bins = rg.prof_bins;
+  const double fit_lo = rg.fit_lo, fit_hi = rg.fit_hi;
+  const std::array<double, 2>& upturn = rg.upturn;
+  const double mfi_lo = rg.mfi_lo, mfi_hi = rg.mfi_hi, mfi_cw = rg.mfi_cw, mfi_ww = rg.mfi_ww;
+  const double bulk_lo = rg.bulk_lo, bulk_hi = rg.bulk_hi;
 
   // ---- pass 2: steady snapshots ---------------------------------------------------------
   FieldAccumulator field(grid);
