@@ -25,6 +25,7 @@
 #include "analysis/cli.hpp"
 #include "analysis/discharge.hpp"
 #include "analysis/fit.hpp"
+#include "analysis/periodicity.hpp"
 #include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
@@ -492,6 +493,53 @@ TEST(AnalysisStage, RangesFollowThePileAndTheUpturn) {
   EXPECT_DOUBLE_EQ(find_ranges(o, H, R, {sc, sw, top, coarse, 2, S}).fit_hi, 0.2);
   std::vector<double> none(S, std::numeric_limits<double>::quiet_NaN());
   EXPECT_THROW(find_ranges(o, H, R, {sc, sw, none, coarse, 2, S}), AnalysisError);
+}
+
+// Stage 8, the periodicity check, on series made here (200 Hz sampling, 8 s, unit white noise):
+// one with the reinsertion's 10 Hz and its 20 Hz harmonic, one with a 3.7 Hz oscillation, one
+// sampled irregularly with a gap, and one too short to judge.
+TEST(AnalysisStage, PeriodicityTellsTheForcingFromOtherPeaks) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> N(0, 1);
+  auto series = [&](const std::string& name, double f1, double a1, double f2, double a2, int n) {
+    SeriesSpec s{name, name + " (test)", "m/s", {}, {}};
+    for (int i = 0; i < n; ++i) {
+      const double t = 0.005 * i;
+      s.t.push_back(t);
+      s.x.push_back(a1 * std::sin(2 * kPi * f1 * t) + a2 * std::sin(2 * kPi * f2 * t + 1) + N(rng));
+    }
+    return s;
+  };
+  std::vector<SeriesSpec> in = {
+      series("forced", 10, 0.5, 20, 0.4, 1600), series("other", 3.7, 0.5, 3.7, 0, 1600),
+      series("gappy", 10, 0.5, 10, 0, 1600), series("short", 10, 0.5, 10, 0, 6)};
+  in[2].t.erase(in[2].t.begin() + 700, in[2].t.begin() + 705);  // 5 samples missing
+  in[2].x.erase(in[2].x.begin() + 700, in[2].x.begin() + 705);
+  const fs::path out = fs::temp_directory_path() / "hf_periodicity_stage";
+  fs::remove_all(out);
+  fs::create_directories(out);
+  const Periodicity p = periodicity(in, 10.0, SpectrumOptions{}, out.string());
+  EXPECT_TRUE(p.forcing_resolvable);
+  EXPECT_TRUE(p.forcing_detected);
+  ASSERT_EQ(p.forcing_series.size(), 4u);
+  EXPECT_TRUE(p.forcing_series[0]["detected"].get<bool>());
+  EXPECT_EQ(p.forcing_series[0]["harmonics_detected"], json::array({1, 2}));
+  EXPECT_FALSE(p.forcing_series[1]["detected"].get<bool>());
+  EXPECT_TRUE(p.forcing_series[2]["detected"].get<bool>());
+  EXPECT_FALSE(p.forcing_series[3]["resolvable"].get<bool>());
+  ASSERT_TRUE(p.spectra["short"].contains("message"));
+  // The 3.7 Hz oscillation is the one other periodicity (noise at a 1e-3 false-alarm level
+  // could add one more now and then; this seed gives none).
+  ASSERT_EQ(p.other.size(), 1u);
+  EXPECT_EQ(p.other[0]["series"], "other");
+  EXPECT_NEAR(p.other[0]["frequency_hz"].get<double>(), 3.7, 0.15);
+  ASSERT_EQ(p.warnings.size(), 1u);  // the gap was interpolated
+  EXPECT_NE(p.warnings[0].find("gappy"), std::string::npos);
+  for (const char* f : {"forced", "other", "gappy"})
+    EXPECT_TRUE(fs::exists(out / (std::string("spectrum_") + f + ".csv"))) << f;
+  EXPECT_FALSE(fs::exists(out / "spectrum_short.csv"));
+  EXPECT_EQ(p.peak_lines.size(), 4u);
+  fs::remove_all(out);
 }
 
 TEST(AnalysisFit, RecoversExponentAndError) {

@@ -13,6 +13,7 @@
 #include "analysis/csv.hpp"
 #include "analysis/field.hpp"
 #include "analysis/fit.hpp"
+#include "analysis/periodicity.hpp"
 #include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
@@ -184,46 +185,6 @@ Pass1 first_pass(const std::vector<std::string>& files, const Regions& R) {
 }
 
 // --------------------------------------------------------------------------------------------
-// Resamples (t, x) onto a uniform grid of step dt when the sampling is irregular.
-std::vector<double> uniform_series(const std::vector<double>& t, const std::vector<double>& x,
-                                   double& dt, bool& resampled) {
-  resampled = false;
-  std::vector<double> out;
-  if (t.size() < 2) return x;
-  std::vector<double> steps;
-  for (std::size_t i = 1; i < t.size(); ++i) steps.push_back(t[i] - t[i - 1]);
-  dt = median(steps);
-  bool regular = true;
-  for (double s : steps)
-    if (std::fabs(s - dt) > 1e-3 * dt) regular = false;
-  // Fill missing values by linear interpolation between finite neighbours.
-  std::vector<double> tf, xf;
-  for (std::size_t i = 0; i < t.size(); ++i)
-    if (std::isfinite(x[i])) {
-      tf.push_back(t[i]);
-      xf.push_back(x[i]);
-    }
-  if (tf.size() < 2) return {};
-  auto interp = [&](double tq) {
-    auto it = std::lower_bound(tf.begin(), tf.end(), tq);
-    if (it == tf.begin()) return xf.front();
-    if (it == tf.end()) return xf.back();
-    const std::size_t j = it - tf.begin();
-    const double f = (tq - tf[j - 1]) / (tf[j] - tf[j - 1]);
-    return xf[j - 1] * (1 - f) + xf[j] * f;
-  };
-  if (regular) {
-    for (std::size_t i = 0; i < t.size(); ++i)
-      out.push_back(std::isfinite(x[i]) ? x[i] : interp(t[i]));
-    resampled = tf.size() != t.size();
-    return out;
-  }
-  resampled = true;
-  const std::size_t n = static_cast<std::size_t>(std::floor((t.back() - t.front()) / dt)) + 1;
-  for (std::size_t i = 0; i < n; ++i) out.push_back(interp(t.front() + double(i) * dt));
-  return out;
-}
-
 json fit_json(const PowerLawFit& f) {
   json j;
   j["ok"] = f.ok;
@@ -246,11 +207,6 @@ json fit_json(const PowerLawFit& f) {
   j["formatted"] = format_uncertainty(f.n, f.n_err);
   return j;
 }
-
-struct SeriesSpec {
-  std::string name, description, units;
-  std::vector<double> t, x;
-};
 
 }  // namespace
 
@@ -647,101 +603,13 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   SpectrumOptions so;
   so.false_alarm = o.false_alarm;
   const double f_reins = H.reinsertion_interval_s > 0 ? 1.0 / H.reinsertion_interval_s : kNaN;
-  json spectra_j = json::object();
-  json forcing_series = json::array();
-  json other = json::array();
-  bool forcing_detected = false, forcing_resolvable = false;
-  std::vector<std::string> peak_lines;
-  for (const SeriesSpec& sp : series) {
-    double dt = 0;
-    bool resampled = false;
-    const std::vector<double> x = uniform_series(sp.t, sp.x, dt, resampled);
-    const Spectrum spec = power_spectrum(x, dt, so);
-    json sj;
-    sj["description"] = sp.description;
-    sj["units"] = sp.units;
-    sj["samples"] = spec.n;
-    if (!spec.message.empty()) {
-      sj["message"] = spec.message;
-      spectra_j[sp.name] = sj;
-      forcing_series.push_back({{"series", sp.name},
-                                {"resolvable", false},
-                                {"detected", false},
-                                {"harmonics_detected", json::array()},
-                                {"message", spec.message}});
-      peak_lines.push_back("    " + sp.name + ": " + spec.message);
-      continue;
-    }
-    if (resampled) warnings.push_back(sp.name + ": irregular or missing samples were interpolated");
-    const std::string csv = "spectrum_" + sp.name + ".csv";
-    {
-      CsvWriter w(P(csv), {"frequency_hz", "psd", "background", "threshold"});
-      for (std::size_t k = 0; k < spec.frequency.size(); ++k)
-        w.row({spec.frequency[k], spec.psd[k], spec.background[k], spec.threshold[k]});
-    }
-    sj["csv"] = csv;
-    sj["dt_s"] = spec.dt;
-    sj["resolution_hz"] = spec.df;
-    sj["nyquist_hz"] = spec.nyquist;
-    sj["tested_bins"] = spec.tested_bins;
-    sj["threshold_ratio"] = spec.threshold_ratio;
-    json peaks = json::array();
-    const bool resolvable = std::isfinite(f_reins) && f_reins < spec.nyquist - spec.df;
-    forcing_resolvable = forcing_resolvable || resolvable;
-    std::vector<int> harmonics;
-    for (const SpectralPeak& pk : spec.peaks) {
-      json pj;
-      pj["frequency_hz"] = pk.frequency_hz;
-      pj["psd"] = pk.psd;
-      pj["background"] = pk.background;
-      pj["ratio"] = pk.ratio;
-      pj["amplitude"] = pk.amplitude;
-      pj["false_alarm_probability"] = pk.false_alarm_probability;
-      int harmonic = 0;
-      if (std::isfinite(f_reins)) {
-        const int h = static_cast<int>(std::lround(pk.frequency_hz / f_reins));
-        if (h >= 1 &&
-            std::fabs(pk.frequency_hz - h * f_reins) <= std::max(2 * spec.df, 0.03 * h * f_reins))
-          harmonic = h;
-      }
-      pj["reinsertion_harmonic"] = harmonic;
-      if (harmonic > 0) {
-        harmonics.push_back(harmonic);
-      } else {
-        json oj = pj;
-        oj["series"] = sp.name;
-        other.push_back(oj);
-      }
-      peaks.push_back(pj);
-    }
-    sj["peaks"] = peaks;
-    spectra_j[sp.name] = sj;
-    std::sort(harmonics.begin(), harmonics.end());
-    harmonics.erase(std::unique(harmonics.begin(), harmonics.end()), harmonics.end());
-    const bool det =
-        resolvable && std::find(harmonics.begin(), harmonics.end(), 1) != harmonics.end();
-    forcing_detected = forcing_detected || det;
-    json fj;
-    fj["series"] = sp.name;
-    fj["resolvable"] = resolvable;
-    fj["detected"] = det;
-    fj["harmonics_detected"] = harmonics;
-    forcing_series.push_back(fj);
-    std::ostringstream line;
-    line << "    " << sp.name << ": ";
-    if (spec.peaks.empty())
-      line << "no significant peak";
-    else {
-      for (std::size_t q = 0; q < spec.peaks.size() && q < 4; ++q)
-        line << (q ? ", " : "") << fmt(spec.peaks[q].frequency_hz, 3) << " Hz (x"
-             << fmt(spec.peaks[q].ratio, 3) << ", ampl " << fmt(spec.peaks[q].amplitude, 3) << " "
-             << sp.units << ")";
-      if (spec.peaks.size() > 4) line << ", ... (" << spec.peaks.size() << " peaks)";
-    }
-    if (!resolvable && std::isfinite(f_reins))
-      line << "  [Nyquist " << fmt(spec.nyquist, 3) << " Hz: reinsertion frequency not resolvable]";
-    peak_lines.push_back(line.str());
-  }
+  const Periodicity per = periodicity(series, f_reins, so, out);
+  warnings.insert(warnings.end(), per.warnings.begin(), per.warnings.end());
+  const json& spectra_j = per.spectra;
+  const json& forcing_series = per.forcing_series;
+  const json& other = per.other;
+  const bool forcing_detected = per.forcing_detected, forcing_resolvable = per.forcing_resolvable;
+  const std::vector<std::string>& peak_lines = per.peak_lines;
 
   // ---- summary.json ----------------------------------------------------------------------
   const double deg = 180 / std::numbers::pi;

@@ -1,0 +1,40 @@
+// Analysis stage: the periodicity check (docs/analysis.md, stage 8). Each steady time series is
+// put on a uniform grid, its power spectrum taken with FFTW (spectrum.hpp), and its significant
+// peaks sorted into harmonics of the reinsertion frequency and other periodicities. Writes
+// spectrum_<series>.csv into the output directory.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "analysis/spectrum.hpp"
+
+namespace hf::analysis {
+
+// One time series of the steady window.
+struct SeriesSpec {
+  std::string name, description, units;
+  std::vector<double> t, x;  // s, and the series in `units`
+};
+
+struct Periodicity {
+  nlohmann::json spectra = nlohmann::json::object();  // per series (summary.json "spectra.series")
+  nlohmann::json forcing_series = nlohmann::json::array();  // the reinsertion forcing, per series
+  nlohmann::json other = nlohmann::json::array();           // peaks that are not its harmonics
+  bool forcing_detected = false, forcing_resolvable = false;
+  std::vector<std::string> peak_lines;  // for summary.txt
+  std::vector<std::string> warnings;
+};
+
+// f_reins: the reinsertion frequency (Hz; NaN: none). Throws IoError when a CSV cannot be
+// written.
+Periodicity periodicity(const std::vector<SeriesSpec>& series, double f_reins,
+                        const SpectrumOptions& so, const std::string& out_dir);
+
+// Resamples (t, x) onto a uniform grid of step dt when the sampling is irregular (missing values
+// interpolated); sets `resampled` when it changed anything.
+std::vector<double> uniform_series(const std::vector<double>& t, const std::vector<double>& x,
+                                   double& dt, bool& resampled);
+
+}  // namespace hf::analysis
