@@ -25,6 +25,7 @@
 #include "analysis/cli.hpp"
 #include "analysis/discharge.hpp"
 #include "analysis/fit.hpp"
+#include "analysis/orifice_flux.hpp"
 #include "analysis/periodicity.hpp"
 #include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
@@ -540,6 +541,37 @@ TEST(AnalysisStage, PeriodicityTellsTheForcingFromOtherPeaks) {
   EXPECT_FALSE(fs::exists(out / "spectrum_short.csv"));
   EXPECT_EQ(p.peak_lines.size(), 4u);
   fs::remove_all(out);
+}
+
+// Stage 7, the orifice flux, on counts made here: snapshots every 0.005 s, 9 and 11 grains in
+// turn (2000 grains/s; every interval off the rate by exactly one grain, so the error is
+// sqrt(m / (m - 1) m) / T for m intervals over T), then the same with 40 empty intervals (a
+// 0.2 s clog) and a 3-interval lull that is too short to count.
+TEST(AnalysisStage, OrificeFluxRateErrorAndClogs) {
+  const std::size_t S = 401;
+  std::vector<double> t, count, dt;
+  for (std::size_t k = 0; k < S; ++k) {
+    t.push_back(0.005 * k);
+    dt.push_back(k ? 0.005 : 0.0);
+    count.push_back(k ? (k % 2 ? 9.0 : 11.0) : 0.0);
+  }
+  // the window: snapshots 100..400, intervals 101..400 (m = 300, T = 1.5 s)
+  const OrificeFlux f = orifice_flux(t, count, dt, 100, S, 0.05);
+  EXPECT_NEAR(f.rate, 2000.0, 1e-9);
+  EXPECT_NEAR(f.rate_err, std::sqrt(300.0 / 299.0 * 300.0) / 1.5, 1e-9);
+  EXPECT_EQ(f.series.size(), 300u);
+  EXPECT_DOUBLE_EQ(f.series_t.front(), t[101]);
+  EXPECT_EQ(f.clogs, 0);
+  EXPECT_DOUBLE_EQ(f.clog_threshold, 0.05);  // max(0.05 s, 10 / 2000 = 0.005 s)
+  for (std::size_t k = 200; k < 240; ++k) count[k] = 0;
+  for (std::size_t k = 300; k < 303; ++k) count[k] = 0;
+  const OrificeFlux c = orifice_flux(t, count, dt, 100, S, 0.05);
+  EXPECT_EQ(c.clogs, 1);
+  EXPECT_NEAR(c.clog_longest, 0.2, 1e-12);
+  EXPECT_NEAR(c.clog_total, 0.2, 1e-12);
+  EXPECT_LT(c.rate, f.rate);
+  // Fewer than two intervals: no rate.
+  EXPECT_TRUE(std::isnan(orifice_flux(t, count, dt, 100, 102, 0.05).rate));
 }
 
 TEST(AnalysisFit, RecoversExponentAndError) {

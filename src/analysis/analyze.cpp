@@ -13,6 +13,7 @@
 #include "analysis/csv.hpp"
 #include "analysis/field.hpp"
 #include "analysis/fit.hpp"
+#include "analysis/orifice_flux.hpp"
 #include "analysis/periodicity.hpp"
 #include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
@@ -499,32 +500,17 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
       std::isfinite(imf) ? (imf < 0.3 ? "funnel flow" : "mass flow") : "undetermined";
 
   // Time series CSV and orifice flux rate.
-  double flux_rate = kNaN, flux_rate_err = kNaN;
-  std::vector<double> flux_series_t, flux_series;
+  const OrificeFlux fx = orifice_flux(p1.t, p1.flux_count, p1.flux_dt, k0, k1, o.clog_min_duration);
+  const double flux_rate = fx.rate, flux_rate_err = fx.rate_err;
+  const std::vector<double>&flux_series_t = fx.series_t, &flux_series = fx.series;
   {
     CsvWriter w(P("timeseries.csv"), {"time", "steady", "in_hopper", "mean_speed", "orifice_speed",
                                       "orifice_flux", "bulk_speed"});
-    double cs = 0, ts = 0, ss = 0;
-    std::vector<double> cc, tt;
     for (std::size_t k = 0; k < S; ++k) {
       const bool steady = k >= k0 && k < k1;
       const double fl = (k > 0 && p1.flux_dt[k] > 0) ? p1.flux_count[k] / p1.flux_dt[k] : kNaN;
       w.row({p1.t[k], steady ? 1.0 : 0.0, p1.n_hopper[k], p1.speed[k], p1.orifice_speed[k], fl,
              bulk_speed[k]});
-      if (steady && k > k0 && std::isfinite(fl)) {  // intervals wholly inside the window
-        cc.push_back(p1.flux_count[k]);
-        tt.push_back(p1.flux_dt[k]);
-        cs += p1.flux_count[k];
-        ts += p1.flux_dt[k];
-        flux_series_t.push_back(p1.t[k]);
-        flux_series.push_back(fl);
-      }
-    }
-    if (ts > 0 && cc.size() >= 2) {
-      flux_rate = cs / ts;
-      for (std::size_t j = 0; j < cc.size(); ++j) ss += std::pow(cc[j] - flux_rate * tt[j], 2);
-      const double m = double(cc.size());
-      flux_rate_err = std::sqrt(m / (m - 1) * ss) / ts;
     }
   }
 
@@ -541,29 +527,9 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   }
   const BeverlooPrediction bev = beverloo(H, run.gravity, grain_mass, d_mean, o.beverloo);
 
-  // Flow interruptions (clogs) in the orifice flux.
-  int clogs = 0;
-  double clog_longest = 0, clog_total = 0, clog_threshold = o.clog_min_duration;
-  if (std::isfinite(flux_rate) && flux_rate > 0)
-    clog_threshold = std::max(o.clog_min_duration, 10.0 / flux_rate);
-  {
-    double run_len = 0;
-    auto flush = [&] {
-      if (run_len >= clog_threshold - 1e-12) {
-        ++clogs;
-        clog_longest = std::max(clog_longest, run_len);
-        clog_total += run_len;
-      }
-      run_len = 0;
-    };
-    for (std::size_t k = k0 + 1; k < k1; ++k) {
-      if (p1.flux_count[k] == 0)
-        run_len += p1.flux_dt[k];
-      else
-        flush();
-    }
-    flush();
-  }
+  const int clogs = fx.clogs;
+  const double clog_longest = fx.clog_longest, clog_total = fx.clog_total,
+               clog_threshold = fx.clog_threshold;
 
   // ---- spectra ----------------------------------------------------------------------------
   std::vector<SeriesSpec> series;
