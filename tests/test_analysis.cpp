@@ -27,6 +27,7 @@
 #include "analysis/fit.hpp"
 #include "analysis/orifice_flux.hpp"
 #include "analysis/periodicity.hpp"
+#include "analysis/profiles.hpp"
 #include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
@@ -572,6 +573,52 @@ TEST(AnalysisStage, OrificeFluxRateErrorAndClogs) {
   EXPECT_LT(c.rate, f.rate);
   // Fewer than two intervals: no rate.
   EXPECT_TRUE(std::isnan(orifice_flux(t, count, dt, 100, 102, 0.05).rate));
+}
+
+// Stage 6, the profiles, on accumulators filled here: 20 bins of 1 cm from rho = 0.05 m, 200
+// units of 5 samples per bin, centre speeds 1e-3 rho^-2 and wall speeds 0.6 x 1e-3 rho^-1.8
+// (I_LMF = 0.6 rho^0.2), 5 % noise; the last bin gets too few samples for the centre.
+TEST(AnalysisStage, ProfilesFitTheExponentsAndTheLocalMassFlowIndex) {
+  std::mt19937 rng(21);
+  std::normal_distribution<double> N(0, 0.05);
+  const int bins = 20;
+  ProfileAccumulator c(0.05, 0.01, bins), w(0.05, 0.01, bins);
+  std::vector<RatioOfMeans> lmf_ratio(bins);
+  for (int u = 0; u < 200; ++u) {
+    for (int i = 0; i < bins; ++i) {
+      const double rho = c.rho_mid(i);
+      for (int q = 0; q < 5; ++q) {
+        if (i < bins - 1 || u < 2) c.add(rho, 1e-3 * std::pow(rho, -2) * (1 + N(rng)));
+        w.add(rho, 0.6e-3 * std::pow(rho, -1.8) * (1 + N(rng)));
+      }
+    }
+    for (int i = 0; i < bins; ++i)
+      lmf_ratio[i].close_unit(w.bin(i).unit_sum(), w.bin(i).unit_count(), c.bin(i).unit_sum(),
+                              c.bin(i).unit_count());
+    c.close_unit();
+    w.close_unit();
+  }
+  const Profiles p = build_profiles(c, w, lmf_ratio, 20, 0.07, 0.2);
+  ASSERT_TRUE(p.fit_c.ok);
+  ASSERT_TRUE(p.fit_w.ok);
+  // Exponents within 4 of their errors, and the errors of the size the noise gives.
+  EXPECT_NEAR(p.fit_c.n, 2.0, 4 * p.fit_c.n_err);
+  EXPECT_NEAR(p.fit_w.n, 1.8, 4 * p.fit_w.n_err);
+  EXPECT_LT(p.fit_c.n_err, 0.02);
+  EXPECT_TRUE(std::isnan(p.v_c.back()));  // 10 samples < 20
+  EXPECT_TRUE(std::isnan(p.lmf.back()));
+  for (int i = 0; i + 1 < bins; ++i) {
+    const double expect = 0.6 * std::pow(p.rho[i], 0.2);
+    EXPECT_NEAR(p.lmf[i], expect, 4 * p.lmf_err[i]) << "bin " << i;
+    EXPECT_GT(p.lmf_err[i], 0.0);
+    EXPECT_NEAR(p.n_local_c[i], 2.0, 0.3) << "bin " << i;
+  }
+  // Extremes and sum over the fit range [0.07, 0.2] m (bins 2..14: centres 0.075..0.195 m).
+  EXPECT_EQ(p.lmf_bins, 13);
+  EXPECT_NEAR(p.lmf_rho_min, 0.075, 0.021);  // I_LMF rises slowly with rho: lowest near the start
+  EXPECT_NEAR(p.lmf_rho_max, 0.195, 0.021);
+  EXPECT_LE(p.lmf_min, p.lmf_max);
+  EXPECT_NEAR(p.lmf_sum / p.lmf_bins, 0.6 * std::pow(0.135, 0.2), 0.01);
 }
 
 TEST(AnalysisFit, RecoversExponentAndError) {

@@ -15,6 +15,7 @@
 #include "analysis/fit.hpp"
 #include "analysis/orifice_flux.hpp"
 #include "analysis/periodicity.hpp"
+#include "analysis/profiles.hpp"
 #include "analysis/ranges.hpp"
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
@@ -448,25 +449,14 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   }
 
   // Profiles and I_LMF.
-  std::vector<double> pr(prof_bins), vc(prof_bins), ec_(prof_bins), vw(prof_bins), ew(prof_bins),
-      lmf(prof_bins), elmf(prof_bins);
-  for (int i = 0; i < prof_bins; ++i) {
-    pr[i] = prof_c.rho_mid(i);
-    const bool okc = prof_c.bin(i).count() >= o.min_samples;
-    const bool okw = prof_w.bin(i).count() >= o.min_samples;
-    vc[i] = okc ? prof_c.bin(i).mean() : kNaN;
-    ec_[i] = okc ? prof_c.bin(i).error() : kNaN;
-    vw[i] = okw ? prof_w.bin(i).mean() : kNaN;
-    ew[i] = okw ? prof_w.bin(i).error() : kNaN;
-    lmf[i] = (okc && okw && vc[i] != 0) ? vw[i] / vc[i] : kNaN;
-    elmf[i] = (okc && okw) ? lmf_ratio[i].error() : kNaN;
-  }
-  const PowerLawFit fit_c = fit_power_law(pr, vc, ec_, fit_lo, fit_hi);
-  const PowerLawFit fit_w = fit_power_law(pr, vw, ew, fit_lo, fit_hi);
-  const std::vector<double> nloc_c = local_exponent(pr, vc, ec_, 2),
-                            nloc_w = local_exponent(pr, vw, ew, 2);
-  double lmf_min = kNaN, lmf_max = kNaN, lmf_sum = 0, lmf_rho_min = kNaN, lmf_rho_max = kNaN;
-  int lmf_n = 0;
+  const Profiles pf = build_profiles(prof_c, prof_w, lmf_ratio, o.min_samples, fit_lo, fit_hi);
+  const std::vector<double>&pr = pf.rho, &vc = pf.v_c, &ec_ = pf.v_c_err, &vw = pf.v_w,
+        &ew = pf.v_w_err, &lmf = pf.lmf, &elmf = pf.lmf_err;
+  const std::vector<double>&nloc_c = pf.n_local_c, &nloc_w = pf.n_local_w;
+  const PowerLawFit &fit_c = pf.fit_c, &fit_w = pf.fit_w;
+  const double lmf_min = pf.lmf_min, lmf_max = pf.lmf_max, lmf_sum = pf.lmf_sum,
+               lmf_rho_min = pf.lmf_rho_min, lmf_rho_max = pf.lmf_rho_max;
+  const int lmf_n = pf.lmf_bins;
   {
     CsvWriter w(P("profiles.csv"), {"rho_lo", "rho_hi", "rho", "samples_c", "v_c", "v_c_err",
                                     "samples_w", "v_w", "v_w_err", "lmf", "lmf_err", "n_local_c",
@@ -477,18 +467,6 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
              prof_w.bin(i).count(), vw[i], ew[i], lmf[i], elmf[i], nloc_c[i], nloc_w[i],
              in_fit ? 1.0 : 0.0, fit_c.ok ? fit_c.a * std::pow(pr[i], -fit_c.n) : kNaN,
              fit_w.ok ? fit_w.a * std::pow(pr[i], -fit_w.n) : kNaN});
-      if (in_fit && std::isfinite(lmf[i])) {
-        if (!(lmf[i] >= lmf_min)) {
-          lmf_min = lmf[i];
-          lmf_rho_min = pr[i];
-        }
-        if (!(lmf[i] <= lmf_max)) {
-          lmf_max = lmf[i];
-          lmf_rho_max = pr[i];
-        }
-        lmf_sum += lmf[i];
-        ++lmf_n;
-      }
     }
   }
 
