@@ -22,6 +22,7 @@
 #include <sstream>
 
 #include "analysis/analyze.hpp"
+#include "analysis/binning.hpp"
 #include "analysis/cli.hpp"
 #include "analysis/discharge.hpp"
 #include "analysis/fit.hpp"
@@ -619,6 +620,89 @@ TEST(AnalysisStage, ProfilesFitTheExponentsAndTheLocalMassFlowIndex) {
   EXPECT_NEAR(p.lmf_rho_max, 0.195, 0.021);
   EXPECT_LE(p.lmf_min, p.lmf_max);
   EXPECT_NEAR(p.lmf_sum / p.lmf_bins, 0.6 * std::pow(0.135, 0.2), 0.01);
+}
+
+// Stage 5, the binning, on snapshots made in memory: a 60-degree cone (phi_w = 30 deg) with
+// z_o = 0.04 m, 20 profile bins of 1 cm. In each bin two grains on the axis move towards the
+// vertex at v = 1e-3 / rho^2 with +-v sideways (speed sqrt(2) v, mean velocity v), one grain
+// 5 mm from the wall moves at v / 2 towards the vertex, and a fast grain below the orifice plane
+// must not count. 10 snapshots, window [2, 10), error units of 2 snapshots.
+TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
+  Regions R;
+  R.z_o = 0.04;
+  R.phi_w = kPi / 6;
+  R.d = 0.01;
+  R.center_w = R.wall_w = 0.01;
+  R.orifice_h = 0.02;
+  R.phi_slack = 0.05;
+  Ranges g;
+  g.grid.rho_lo = 0.04;
+  g.grid.drho = 0.01;
+  g.grid.nr = 20;
+  g.grid.np = 12;
+  g.grid.dphi = R.phi_w / 12;
+  g.prof_bin = 0.01;
+  g.prof_bins = 20;
+  g.mfi_lo = 0.08;
+  g.mfi_hi = 0.2;
+  g.mfi_cw = g.mfi_ww = 0.01;
+  g.bulk_lo = 0.1;
+  g.bulk_hi = 0.15;
+  auto v_of = [](double rho) { return 1e-3 / (rho * rho); };
+  hf::Snapshot snap;
+  for (int i = 0; i < 20; ++i) {
+    const double rho = 0.045 + 0.01 * i, v = v_of(rho);
+    for (double side : {1.0, -1.0}) {
+      snap.id.push_back(snap.id.size());
+      snap.position.push_back({0, 0, rho});
+      snap.velocity.push_back({side * v, 0, -v});
+    }
+    const double phi = R.phi_w - 0.005 / rho;  // 5 mm from the wall
+    const hf::Vec3 er{std::sin(phi), 0, std::cos(phi)};
+    snap.id.push_back(snap.id.size());
+    snap.position.push_back(rho * er);
+    snap.velocity.push_back(-0.5 * v * er);
+  }
+  snap.id.push_back(snap.id.size());
+  snap.position.push_back({0, 0, 0.02});  // below the orifice plane
+  snap.velocity.push_back({0, 0, -5});
+  snap.radius.assign(snap.id.size(), 0.005);
+  snap.angular_velocity.assign(snap.id.size(), hf::Vec3{});
+  int visits = 0;
+  const SnapshotSource source = [&](std::size_t a, std::size_t b, const auto& visit) {
+    for (std::size_t k = a; k < b; ++k, ++visits) visit(k, snap);
+  };
+  for (const char* quantity : {"speed", "velocity"}) {
+    SCOPED_TRACE(quantity);
+    visits = 0;
+    const Binned bn = bin_steady(source, 2, 10, 10, R, g, quantity, 2);
+    const bool velocity = std::string(quantity) == "velocity";
+    EXPECT_EQ(visits, velocity ? 16 : 8);  // the velocity takes a pass for the directions
+    EXPECT_EQ(bn.units, 4);
+    EXPECT_TRUE(bn.warnings.empty());
+    for (int i = 0; i < 20; ++i) {
+      const double v = v_of(0.045 + 0.01 * i);
+      EXPECT_EQ(bn.prof_c.bin(i).count(), 16.0) << "bin " << i;
+      EXPECT_EQ(bn.prof_w.bin(i).count(), 8.0) << "bin " << i;
+      EXPECT_NEAR(bn.prof_c.bin(i).mean(), (velocity ? 1.0 : std::sqrt(2.0)) * v, 1e-12 * v);
+      EXPECT_NEAR(bn.prof_w.bin(i).mean(), 0.5 * v, 1e-12 * v);
+      EXPECT_NEAR(bn.lmf_ratio[i].ratio(), velocity ? 0.5 : 0.5 / std::sqrt(2.0), 1e-12);
+    }
+    // Mass Flow Index regions: bins with rho in [0.08, 0.2] m, i.e. 4..15.
+    EXPECT_EQ(bn.mfi_c.count(), 12 * 2 * 8.0);
+    EXPECT_EQ(bn.mfi_w.count(), 12 * 8.0);
+    double field_samples = 0;
+    for (int c = 0; c < g.grid.cells(); ++c) field_samples += bn.field.own(c).count();
+    EXPECT_EQ(field_samples, 60 * 8.0);
+    // Bulk speed: |v| of the grains with rho in [0.1, 0.15] m (bins 6..10), per snapshot.
+    double sum = 0;
+    for (int i = 6; i <= 10; ++i) sum += (2 * std::sqrt(2.0) + 0.5) * v_of(0.045 + 0.01 * i);
+    for (std::size_t k = 0; k < 10; ++k)
+      if (k < 2)
+        EXPECT_TRUE(std::isnan(bn.bulk_speed[k]));
+      else
+        EXPECT_NEAR(bn.bulk_speed[k], sum / 15, 1e-12);
+  }
 }
 
 TEST(AnalysisFit, RecoversExponentAndError) {
