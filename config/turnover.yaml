@@ -8,9 +8,9 @@
 # a45_D24R: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a60_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a60_D8R: W = 427.8 grains/s, 19992 grains in the hopper: 1 turnover needs t_end >= 47.74 s -> 48 s
-# a60_D12R: no analysed run with a discharge rate yet; keeps t_end 5.5
-# a60_D16R: W = 3568.4 grains/s, 19958 grains in the hopper: 1 turnover needs t_end >= 6.59 s -> 7 s
-# a60_D24R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a60_D12R: W = 1554.7 grains/s, 19978 grains in the hopper: 1 turnover needs t_end >= 13.85 s -> 14 s
+# a60_D16R: W = 3563.7 grains/s, 19958 grains in the hopper: 1 turnover needs t_end >= 6.60 s -> 7 s
+# a60_D24R: W = 10750.7 grains/s, 19897 grains in the hopper: 1 turnover needs t_end >= 2.85 s -> 5.5 s
 # a75_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a75_D8R: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a75_D12R: no analysed run with a discharge rate yet; keeps t_end 5.5
@@ -21,5 +21,7 @@
 # a60_D8R_wall_E: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a60_D8R_wall_mu_half: no analysed run with a discharge rate yet; keeps t_end 5.5
 t_end:
+  a60_D12R: 14.0
   a60_D16R: 7.0
+  a60_D24R: 5.5
   a60_D8R: 48.0
