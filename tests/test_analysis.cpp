@@ -33,6 +33,7 @@
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
 #include "analysis/steady_window.hpp"
+#include "analysis/time_series.hpp"
 #include "snapshot_io.hpp"
 
 namespace fs = std::filesystem;
@@ -703,6 +704,76 @@ TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
       else
         EXPECT_NEAR(bn.bulk_speed[k], sum / 15, 1e-12);
   }
+}
+
+// Stage 2, pass 1, on three snapshots made in memory (z_o = 0.04 m, d = 1 cm): grain 0 leaves
+// through the orifice between snapshots 0 and 1, grain 2 is reinserted on top between 1 and 2
+// (a jump of more than 5 d), grain 3 stays below the orifice plane, grain 4 lies by the wall;
+// snapshot 1's rows are in reverse id order.
+TEST(AnalysisStage, TimeSeriesCountsCrossingsAndReinsertions) {
+  Regions R;
+  R.z_o = 0.04;
+  R.phi_w = kPi / 6;
+  R.d = 0.01;
+  R.center_w = R.wall_w = 0.01;
+  R.orifice_h = 0.02;
+  const double pw = R.phi_w - 0.02;  // 4 mm from the wall at rho = 0.2 m
+  const std::vector<std::vector<hf::Vec3>> pos = {{{0, 0, 0.045},
+                                                   {0, 0, 0.105},
+                                                   {0.02, 0, 0.06},
+                                                   {0, 0, 0.02},
+                                                   {0.2 * std::sin(pw), 0, 0.2 * std::cos(pw)}},
+                                                  {{0, 0, 0.03},
+                                                   {0, 0, 0.105},
+                                                   {0.02, 0, 0.06},
+                                                   {0, 0, 0.02},
+                                                   {0.2 * std::sin(pw), 0, 0.2 * std::cos(pw)}},
+                                                  {{0, 0, 0.01},
+                                                   {0, 0, 0.105},
+                                                   {0.02, 0, 0.30},
+                                                   {0, 0, 0.02},
+                                                   {0.2 * std::sin(pw), 0, 0.2 * std::cos(pw)}}};
+  const double speed[5] = {1.0, 0.2, 0.4, 3.0, 0.05};
+  std::vector<hf::Snapshot> snaps(3);
+  for (int k = 0; k < 3; ++k) {
+    hf::Snapshot& s = snaps[k];
+    s.time = 0.1 * k;
+    for (int g = 0; g < 5; ++g) {
+      const int i = k == 1 ? 4 - g : g;  // snapshot 1 in reverse id order
+      s.id.push_back(i);
+      s.radius.push_back(0.005);
+      s.position.push_back(pos[k][i]);
+      s.velocity.push_back({0, 0, -speed[i]});
+      s.angular_velocity.push_back({});
+    }
+  }
+  const SnapshotSource source = [&](std::size_t a, std::size_t b, const auto& visit) {
+    for (std::size_t k = a; k < b; ++k) visit(k, snaps[k]);
+  };
+  const Pass1 p = first_pass(source, 3, R);
+  ASSERT_EQ(p.t.size(), 3u);
+  EXPECT_EQ(p.grains_first, 5u);
+  EXPECT_NEAR(p.grain_mass, 4.0 / 3.0 * kPi * 1.25e-7, 1e-20);  // the mean volume
+  EXPECT_NEAR(p.mean_diameter, 0.01, 1e-15);
+  EXPECT_EQ(p.n_hopper, (std::vector<double>{4, 3, 3}));
+  EXPECT_TRUE(std::isnan(p.flux_count[0]));
+  EXPECT_EQ(p.flux_count[1], 1.0);  // grain 0 through the orifice
+  EXPECT_EQ(p.flux_count[2], 1.0);  // grain 2 reinserted
+  EXPECT_NEAR(p.flux_dt[1], 0.1, 1e-15);
+  EXPECT_NEAR(p.speed[0], (1.0 + 0.2 + 0.4 + 0.05) / 4, 1e-15);
+  EXPECT_NEAR(p.orifice_speed[0], (1.0 + 0.4) / 2, 1e-15);  // z_o <= z <= z_o + 2 cm
+  EXPECT_TRUE(std::isnan(p.orifice_speed[2]));
+  EXPECT_GE(p.surf_c[0], 0.045);
+  EXPECT_LE(p.surf_c[0], 0.105);
+  EXPECT_NEAR(p.surf_w[0], 0.2, 1e-12);
+  EXPECT_GT(p.rho_top[2], 0.25);
+  // Coarse profiles: grain 1 in bin (0.105 - z_o) / d = 6 of the centre, grain 4 in bin 16 of
+  // the wall.
+  ASSERT_GT(p.coarse[0].size(), 16u);
+  EXPECT_EQ(p.coarse[0][6][1], 1.0);
+  EXPECT_NEAR(p.coarse[0][6][0], 0.2, 1e-15);
+  EXPECT_EQ(p.coarse[0][16][3], 1.0);
+  EXPECT_NEAR(p.coarse[0][16][2], 0.05, 1e-15);
 }
 
 TEST(AnalysisFit, RecoversExponentAndError) {

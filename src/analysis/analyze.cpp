@@ -21,6 +21,7 @@
 #include "analysis/spectrum.hpp"
 #include "analysis/stats.hpp"
 #include "analysis/steady_window.hpp"
+#include "analysis/time_series.hpp"
 #include "check.hpp"
 #include "snapshot_io.hpp"
 
@@ -68,16 +69,6 @@ json num(double v) {
 
 // --------------------------------------------------------------------------------------------
 // Pass 1: time series over all snapshots.
-struct Pass1 {
-  std::vector<double> t, n_hopper, speed, orifice_speed, flux_count, flux_dt;
-  std::vector<double> surf_c, surf_w, rho_top;
-  // Coarse centre/wall profiles per snapshot (bins of one nominal diameter from z_o):
-  // {sum_c, n_c, sum_w, n_w} per bin, used to find where the profiles turn up again near the
-  // top (grains falling from the reinsertion), before the steady window's fit range is fixed.
-  std::vector<std::vector<std::array<double, 4>>> coarse;
-  double grain_mass = 0, mean_diameter = 0;
-  std::size_t grains_first = 0;
-};
 
 template <class F>
 void for_each_snapshot(const std::vector<std::string>& files, std::size_t k0, std::size_t k1,
@@ -86,105 +77,6 @@ void for_each_snapshot(const std::vector<std::string>& files, std::size_t k0, st
     Snapshot s = read_snapshot(files[k]);
     f(k, s);
   }
-}
-
-// Row order by id (snapshots are written sorted; this guards against other writers).
-std::vector<std::size_t> id_order(const Snapshot& s) {
-  std::vector<std::size_t> o(s.size());
-  std::iota(o.begin(), o.end(), 0);
-  if (!std::is_sorted(s.id.begin(), s.id.end()))
-    std::sort(o.begin(), o.end(), [&](auto a, auto b) { return s.id[a] < s.id[b]; });
-  return o;
-}
-
-Pass1 first_pass(const std::vector<std::string>& files, const Regions& R) {
-  Pass1 p;
-  std::vector<std::uint32_t> prev_id;
-  std::vector<double> prev_z;
-  const double jump = 5 * R.d;  // upward jump that marks a reinsertion
-  for_each_snapshot(files, 0, files.size(), [&](std::size_t k, const Snapshot& s) {
-    if (k == 0) {
-      double m = 0, dsum = 0;
-      for (double r : s.radius) {
-        m += 4.0 / 3.0 * std::numbers::pi * r * r * r;
-        dsum += 2 * r;
-      }
-      p.grains_first = s.size();
-      if (s.size() > 0) {
-        p.grain_mass = m / double(s.size());  // volume; times density by the caller
-        p.mean_diameter = dsum / double(s.size());
-      }
-    }
-    double sum = 0, n = 0, osum = 0, on = 0;
-    std::vector<double> rc, rw, rall;
-    std::vector<std::array<double, 4>> cbins;
-    for (std::size_t i = 0; i < s.size(); ++i) {
-      const Vec3 x = s.position[i];
-      if (x.z < R.z_o) continue;
-      const Spherical sp = to_spherical(x);
-      const double v = norm(s.velocity[i]);
-      sum += v;
-      n += 1;
-      if (x.z <= R.z_o + R.orifice_h) {
-        osum += v;
-        on += 1;
-      }
-      const bool in_c = axis_distance(x) <= R.center_w;
-      const bool in_w = wall_distance(sp, R.phi_w) <= R.wall_w;
-      if (in_c) rc.push_back(sp.rho);
-      if (in_w) rw.push_back(sp.rho);
-      if (in_c || in_w) {
-        const std::size_t b = static_cast<std::size_t>(std::max(0.0, (sp.rho - R.z_o) / R.d));
-        if (b < 10000) {
-          if (b >= cbins.size()) cbins.resize(b + 1, {0, 0, 0, 0});
-          if (in_c) {
-            cbins[b][0] += v;
-            cbins[b][1] += 1;
-          }
-          if (in_w) {
-            cbins[b][2] += v;
-            cbins[b][3] += 1;
-          }
-        }
-      }
-      rall.push_back(sp.rho);
-    }
-    p.t.push_back(s.time);
-    p.n_hopper.push_back(n);
-    p.speed.push_back(n > 0 ? sum / n : kNaN);
-    p.orifice_speed.push_back(on > 0 ? osum / on : kNaN);
-    p.surf_c.push_back(quantile(rc, 0.95));
-    p.surf_w.push_back(quantile(rw, 0.95));
-    p.rho_top.push_back(quantile(rall, 0.995));
-    p.coarse.push_back(std::move(cbins));
-    // Grains crossing the orifice plane downwards since the previous snapshot (or crossing and
-    // reinserted in between: seen as a jump upwards from inside the hopper).
-    const auto order = id_order(s);
-    if (k == 0) {
-      p.flux_count.push_back(kNaN);
-      p.flux_dt.push_back(kNaN);
-    } else {
-      double c = 0;
-      std::size_t a = 0;
-      for (std::size_t idx : order) {
-        const std::uint32_t id = s.id[idx];
-        while (a < prev_id.size() && prev_id[a] < id) ++a;
-        if (a == prev_id.size()) break;
-        if (prev_id[a] != id) continue;
-        const double z0 = prev_z[a], z1 = s.position[idx].z;
-        if (z0 >= R.z_o && (z1 < R.z_o || z1 > z0 + jump)) c += 1;
-      }
-      p.flux_count.push_back(c);
-      p.flux_dt.push_back(s.time - p.t[k - 1]);
-    }
-    prev_id.resize(order.size());
-    prev_z.resize(order.size());
-    for (std::size_t j = 0; j < order.size(); ++j) {
-      prev_id[j] = s.id[order[j]];
-      prev_z[j] = s.position[order[j]].z;
-    }
-  });
-  return p;
 }
 
 // --------------------------------------------------------------------------------------------
@@ -246,12 +138,14 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
     throw AnalysisError("region widths must be positive");
 
   // ---- pass 1 ---------------------------------------------------------------------------
-  Pass1 p1;
-  try {
-    p1 = first_pass(files, R);
-  } catch (const IoError& e) {
-    throw AnalysisError(e.what());
-  }
+  const SnapshotSource files_source = [&](std::size_t a, std::size_t b, const auto& visit) {
+    try {
+      for_each_snapshot(files, a, b, visit);
+    } catch (const IoError& e) {
+      throw AnalysisError(e.what());
+    }
+  };
+  const Pass1 p1 = first_pass(files_source, files.size(), R);
   const double grain_mass = p1.grain_mass * H.density_kg_m3;
   // Lengths given in grain diameters, and the geometric defaults, use the nominal diameter
   // 2 R of run.json; Beverloo's d is the mean diameter of the grains.
@@ -281,7 +175,7 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   Ranges rg = find_ranges(o, H, R, {p1.surf_c, p1.surf_w, p1.rho_top, p1.coarse, k0, k1});
   warnings.insert(warnings.end(), rg.warnings.begin(), rg.warnings.end());
   const PolarGrid& grid = rg.grid;
-  const double surf_c = rg.surf_c, surf_w = rg.surf_w, rho_top = rg.rho_top, surface = rg.surface;
+  const double surf_c = rg.surf_c, surf_w = rg.surf_w, rho_top = rg.rho_top;
   const double prof_bin = rg.prof_bin;
   const int prof_bins = rg.prof_bins;
   const double fit_lo = rg.fit_lo, fit_hi = rg.fit_hi;
@@ -290,13 +184,6 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   const double bulk_lo = rg.bulk_lo, bulk_hi = rg.bulk_hi;
 
   // ---- pass 2: steady snapshots ---------------------------------------------------------
-  const SnapshotSource files_source = [&](std::size_t a, std::size_t b, const auto& visit) {
-    try {
-      for_each_snapshot(files, a, b, visit);
-    } catch (const IoError& e) {
-      throw AnalysisError(e.what());
-    }
-  };
   Binned bn = bin_steady(files_source, k0, k1, S, R, rg, o.quantity, o.error_block);
   warnings.insert(warnings.end(), bn.warnings.begin(), bn.warnings.end());
   const FieldAccumulator& field = bn.field;

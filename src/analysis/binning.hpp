@@ -11,15 +11,11 @@
 
 #include "analysis/field.hpp"
 #include "analysis/ranges.hpp"
+#include "analysis/snapshot_source.hpp"
 #include "analysis/stats.hpp"
 #include "snapshot_io.hpp"
 
 namespace hf::analysis {
-
-// Calls visit(k, snapshot) for the snapshots k in [k0, k1), in order (the run's files, or
-// snapshots made in memory by a test). Called twice for quantity "velocity".
-using SnapshotSource = std::function<void(
-    std::size_t k0, std::size_t k1, const std::function<void(std::size_t, const Snapshot&)>&)>;
 
 struct Binned {
   FieldAccumulator field;
@@ -32,6 +28,7 @@ struct Binned {
   std::vector<std::string> warnings;
 };
 
+// The source is read twice for quantity "velocity" (the directions first).
 // quantity: "speed" (|v|), "radial" (-v_rho) or "velocity" (the paper's |<v>|: each grain's
 // velocity along its cell's, bin's or region's mean direction over the window). S: snapshots in
 // the run (bulk_speed's length).

@@ -1,0 +1,113 @@
+#include "analysis/time_series.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <numeric>
+
+#include "analysis/run_input.hpp"
+#include "analysis/stats.hpp"
+
+namespace hf::analysis {
+
+std::vector<std::size_t> id_order(const Snapshot& s) {
+  std::vector<std::size_t> o(s.size());
+  std::iota(o.begin(), o.end(), 0);
+  if (!std::is_sorted(s.id.begin(), s.id.end()))
+    std::sort(o.begin(), o.end(), [&](auto a, auto b) { return s.id[a] < s.id[b]; });
+  return o;
+}
+
+Pass1 first_pass(const SnapshotSource& source, std::size_t S, const Regions& R) {
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  Pass1 p;
+  std::vector<std::uint32_t> prev_id;
+  std::vector<double> prev_z;
+  const double jump = 5 * R.d;  // upward jump that marks a reinsertion
+  source(0, S, [&](std::size_t k, const Snapshot& s) {
+    if (k == 0) {
+      double m = 0, dsum = 0;
+      for (double r : s.radius) {
+        m += 4.0 / 3.0 * std::numbers::pi * r * r * r;
+        dsum += 2 * r;
+      }
+      p.grains_first = s.size();
+      if (s.size() > 0) {
+        p.grain_mass = m / double(s.size());  // volume; times density by the caller
+        p.mean_diameter = dsum / double(s.size());
+      }
+    }
+    double sum = 0, n = 0, osum = 0, on = 0;
+    std::vector<double> rc, rw, rall;
+    std::vector<std::array<double, 4>> cbins;
+    for (std::size_t i = 0; i < s.size(); ++i) {
+      const Vec3 x = s.position[i];
+      if (x.z < R.z_o) continue;
+      const Spherical sp = to_spherical(x);
+      const double v = norm(s.velocity[i]);
+      sum += v;
+      n += 1;
+      if (x.z <= R.z_o + R.orifice_h) {
+        osum += v;
+        on += 1;
+      }
+      const bool in_c = axis_distance(x) <= R.center_w;
+      const bool in_w = wall_distance(sp, R.phi_w) <= R.wall_w;
+      if (in_c) rc.push_back(sp.rho);
+      if (in_w) rw.push_back(sp.rho);
+      if (in_c || in_w) {
+        const std::size_t b = static_cast<std::size_t>(std::max(0.0, (sp.rho - R.z_o) / R.d));
+        if (b < 10000) {
+          if (b >= cbins.size()) cbins.resize(b + 1, {0, 0, 0, 0});
+          if (in_c) {
+            cbins[b][0] += v;
+            cbins[b][1] += 1;
+          }
+          if (in_w) {
+            cbins[b][2] += v;
+            cbins[b][3] += 1;
+          }
+        }
+      }
+      rall.push_back(sp.rho);
+    }
+    p.t.push_back(s.time);
+    p.n_hopper.push_back(n);
+    p.speed.push_back(n > 0 ? sum / n : kNaN);
+    p.orifice_speed.push_back(on > 0 ? osum / on : kNaN);
+    p.surf_c.push_back(quantile(rc, 0.95));
+    p.surf_w.push_back(quantile(rw, 0.95));
+    p.rho_top.push_back(quantile(rall, 0.995));
+    p.coarse.push_back(std::move(cbins));
+    // Grains crossing the orifice plane downwards since the previous snapshot (or crossing and
+    // reinserted in between: seen as a jump upwards from inside the hopper).
+    const auto order = id_order(s);
+    if (k == 0) {
+      p.flux_count.push_back(kNaN);
+      p.flux_dt.push_back(kNaN);
+    } else {
+      double c = 0;
+      std::size_t a = 0;
+      for (std::size_t idx : order) {
+        const std::uint32_t id = s.id[idx];
+        while (a < prev_id.size() && prev_id[a] < id) ++a;
+        if (a == prev_id.size()) break;
+        if (prev_id[a] != id) continue;
+        const double z0 = prev_z[a], z1 = s.position[idx].z;
+        if (z0 >= R.z_o && (z1 < R.z_o || z1 > z0 + jump)) c += 1;
+      }
+      p.flux_count.push_back(c);
+      p.flux_dt.push_back(s.time - p.t[k - 1]);
+    }
+    prev_id.resize(order.size());
+    prev_z.resize(order.size());
+    for (std::size_t j = 0; j < order.size(); ++j) {
+      prev_id[j] = s.id[order[j]];
+      prev_z[j] = s.position[order[j]].z;
+    }
+  });
+  return p;
+}
+
+}  // namespace hf::analysis
