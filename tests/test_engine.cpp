@@ -629,7 +629,9 @@ void wall_kernel_agrees() {
       WA.size(), touching, sliding, plug);
   EXPECT_GT(touching, WA.size() / 5);
   EXPECT_GT(plug, 20u);
-  if (Law::TangentialLaw::kHasFriction) EXPECT_GT(sliding, 50u);
+  if (Law::TangentialLaw::kHasFriction) {
+    EXPECT_GT(sliding, 50u);
+  }
   auto same = [](const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
     return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Vec3)) == 0;
   };
