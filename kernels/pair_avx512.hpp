@@ -13,7 +13,9 @@
 #if defined(__x86_64__) && defined(__GNUC__)
 // GCC 12 warns about its own _mm512_undefined_pd() inside the intrinsics (GCC bug 105593).
 #pragma GCC diagnostic push
+#if !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include <immintrin.h>
 
 #include <cstdint>

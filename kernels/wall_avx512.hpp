@@ -11,7 +11,9 @@
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #pragma GCC diagnostic push
+#if !defined(__clang__)
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
 #include "pair_avx512.hpp"
 #include "walls.hpp"
 

@@ -698,11 +698,13 @@ TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
     // Bulk speed: |v| of the grains with rho in [0.1, 0.15] m (bins 6..10), per snapshot.
     double sum = 0;
     for (int i = 6; i <= 10; ++i) sum += (2 * std::sqrt(2.0) + 0.5) * v_of(0.045 + 0.01 * i);
-    for (std::size_t k = 0; k < 10; ++k)
-      if (k < 2)
+    for (std::size_t k = 0; k < 10; ++k) {
+      if (k < 2) {
         EXPECT_TRUE(std::isnan(bn.bulk_speed[k]));
-      else
+      } else {
         EXPECT_NEAR(bn.bulk_speed[k], sum / 15, 1e-12);
+      }
+    }
   }
 }
 
@@ -1172,7 +1174,9 @@ TEST(AnalysisQuantity, VelocityModulusIgnoresFluctuationsWhereMeanSpeedCountsThe
       // |<v>| within 4 standard errors (noise of 0.1 m/s over a few thousand samples) + 1 %.
       EXPECT_NEAR(v, ref, 4 * ve + 0.01 * ref) << col << " at rho " << c[clean.col("rho")];
       // The mean speed counts the noise: at least 10 % high where the flow is slowest.
-      if (ref < 0.15) EXPECT_GT(sp, 1.1 * ref) << col << " at rho " << c[clean.col("rho")];
+      if (ref < 0.15) {
+        EXPECT_GT(sp, 1.1 * ref) << col << " at rho " << c[clean.col("rho")];
+      }
       ++checked;
     }
   }
