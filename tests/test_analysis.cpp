@@ -382,6 +382,7 @@ TEST(AnalysisStats, MserFindsTheEndOfATransient) {
 // Stage 3, the steady window, on series made here: after the opening at 0.5 s the mean speed
 // relaxes from 6x its steady value with a time constant of 0.3 s (below the noise of 1 % by
 // 0.5 + 0.3 ln(500) = 2.4 s), the flux likewise; 1000 snapshots to 10 s.
+namespace {
 struct SteadyCase {
   std::vector<double> t, speed, count, dt;
 };
@@ -399,6 +400,7 @@ SteadyCase steady_case(std::size_t n, double t_end) {
   }
   return c;
 }
+}  // namespace
 
 TEST(AnalysisStage, SteadyWindowFindsTheEndOfTheTransient) {
   const SteadyCase c = steady_case(1000, 10);
@@ -623,12 +625,10 @@ TEST(AnalysisStage, ProfilesFitTheExponentsAndTheLocalMassFlowIndex) {
   EXPECT_NEAR(p.lmf_sum / p.lmf_bins, 0.6 * std::pow(0.135, 0.2), 0.01);
 }
 
-// Stage 5, the binning, on snapshots made in memory: a 60-degree cone (phi_w = 30 deg) with
-// z_o = 0.04 m, 20 profile bins of 1 cm. In each bin two grains on the axis move towards the
-// vertex at v = 1e-3 / rho^2 with +-v sideways (speed sqrt(2) v, mean velocity v), one grain
-// 5 mm from the wall moves at v / 2 towards the vertex, and a fast grain below the orifice plane
-// must not count. 10 snapshots, window [2, 10), error units of 2 snapshots.
-TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
+// The regions of the in-memory stage tests: a 60-degree cone (phi_w = 30 deg from the axis),
+// z_o = 0.04 m, d = 1 cm, centre and wall regions 1 d wide, orifice region 2 cm high.
+namespace {
+Regions stage_regions() {
   Regions R;
   R.z_o = 0.04;
   R.phi_w = kPi / 6;
@@ -636,6 +636,17 @@ TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
   R.center_w = R.wall_w = 0.01;
   R.orifice_h = 0.02;
   R.phi_slack = 0.05;
+  return R;
+}
+}  // namespace
+
+// Stage 5, the binning, on snapshots made in memory: a 60-degree cone (phi_w = 30 deg) with
+// z_o = 0.04 m, 20 profile bins of 1 cm. In each bin two grains on the axis move towards the
+// vertex at v = 1e-3 / rho^2 with +-v sideways (speed sqrt(2) v, mean velocity v), one grain
+// 5 mm from the wall moves at v / 2 towards the vertex, and a fast grain below the orifice plane
+// must not count. 10 snapshots, window [2, 10), error units of 2 snapshots.
+TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
+  const Regions R = stage_regions();
   Ranges g;
   g.grid.rho_lo = 0.04;
   g.grid.drho = 0.01;
@@ -713,12 +724,7 @@ TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
 // (a jump of more than 5 d), grain 3 stays below the orifice plane, grain 4 lies by the wall;
 // snapshot 1's rows are in reverse id order.
 TEST(AnalysisStage, TimeSeriesCountsCrossingsAndReinsertions) {
-  Regions R;
-  R.z_o = 0.04;
-  R.phi_w = kPi / 6;
-  R.d = 0.01;
-  R.center_w = R.wall_w = 0.01;
-  R.orifice_h = 0.02;
+  const Regions R = stage_regions();
   const double pw = R.phi_w - 0.02;  // 4 mm from the wall at rho = 0.2 m
   const std::vector<std::vector<hf::Vec3>> pos = {{{0, 0, 0.045},
                                                    {0, 0, 0.105},

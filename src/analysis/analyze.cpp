@@ -270,7 +270,7 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
                                       "orifice_flux", "bulk_speed"});
     for (std::size_t k = 0; k < S; ++k) {
       const bool steady = k >= k0 && k < k1;
-      const double fl = (k > 0 && p1.flux_dt[k] > 0) ? p1.flux_count[k] / p1.flux_dt[k] : kNaN;
+      const double fl = crossing_rate(p1.flux_count, p1.flux_dt, k);
       w.row({p1.t[k], steady ? 1.0 : 0.0, p1.n_hopper[k], p1.speed[k], p1.orifice_speed[k], fl,
              bulk_speed[k]});
     }

@@ -16,8 +16,7 @@ OrificeFlux orifice_flux(const std::vector<double>& t, const std::vector<double>
   double cs = 0, ts = 0, ss = 0;
   std::vector<double> cc, tt;
   for (std::size_t k = k0 + 1; k < k1; ++k) {
-    if (!(dt[k] > 0)) continue;
-    const double fl = count[k] / dt[k];
+    const double fl = crossing_rate(count, dt, k);
     if (!std::isfinite(fl)) continue;
     cc.push_back(count[k]);
     tt.push_back(dt[k]);

@@ -4,9 +4,17 @@
 #pragma once
 
 #include <cstddef>
+#include <limits>
 #include <vector>
 
 namespace hf::analysis {
+
+// Grains/s through the orifice plane in the interval before snapshot k (NaN for the first
+// snapshot and for an interval of no length); count and dt as for orifice_flux().
+inline double crossing_rate(const std::vector<double>& count, const std::vector<double>& dt,
+                            std::size_t k) {
+  return k > 0 && dt[k] > 0 ? count[k] / dt[k] : std::numeric_limits<double>::quiet_NaN();
+}
 
 struct OrificeFlux {
   double rate, rate_err;                 // grains/s (NaN: fewer than 2 intervals)

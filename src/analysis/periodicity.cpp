@@ -12,6 +12,8 @@ namespace hf::analysis {
 
 using nlohmann::json;
 
+namespace {
+
 // Resamples (t, x) onto a uniform grid of step dt when the sampling is irregular.
 std::vector<double> uniform_series(const std::vector<double>& t, const std::vector<double>& x,
                                    double& dt, bool& resampled) {
@@ -51,6 +53,8 @@ std::vector<double> uniform_series(const std::vector<double>& t, const std::vect
   for (std::size_t i = 0; i < n; ++i) out.push_back(interp(t.front() + double(i) * dt));
   return out;
 }
+
+}  // namespace
 
 Periodicity periodicity(const std::vector<SeriesSpec>& series, double f_reins,
                         const SpectrumOptions& so, const std::string& out_dir) {

@@ -32,9 +32,4 @@ struct Periodicity {
 Periodicity periodicity(const std::vector<SeriesSpec>& series, double f_reins,
                         const SpectrumOptions& so, const std::string& out_dir);
 
-// Resamples (t, x) onto a uniform grid of step dt when the sampling is irregular (missing values
-// interpolated); sets `resampled` when it changed anything.
-std::vector<double> uniform_series(const std::vector<double>& t, const std::vector<double>& x,
-                                   double& dt, bool& resampled);
-
 }  // namespace hf::analysis

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 
+#include "analysis/orifice_flux.hpp"
 #include "analysis/run_input.hpp"
 #include "analysis/stats.hpp"
 
@@ -35,9 +35,8 @@ SteadyWindow find_steady_window(const SteadySeries& s, const std::vector<Dischar
   const std::size_t S = s.t.size();
   SteadyWindow w;
   w.indicators.push_back(mser_indicator("mean_speed", s.t, s.speed, t_open));
-  std::vector<double> flux(S, std::numeric_limits<double>::quiet_NaN());
-  for (std::size_t k = 1; k < S; ++k)
-    if (s.flux_dt[k] > 0) flux[k] = s.flux_count[k] / s.flux_dt[k];
+  std::vector<double> flux(S);
+  for (std::size_t k = 0; k < S; ++k) flux[k] = crossing_rate(s.flux_count, s.flux_dt, k);
   w.indicators.push_back(mser_indicator("orifice_flux", s.t, flux, t_open));
   if (!events.empty()) {
     const DischargeRate all = discharge_rate(events, t_open, -1e300, 1e300);

@@ -10,7 +10,9 @@
 #include "analysis/stats.hpp"
 
 namespace hf::analysis {
+namespace {
 
+// Row order by id (snapshots are written sorted; this guards against other writers).
 std::vector<std::size_t> id_order(const Snapshot& s) {
   std::vector<std::size_t> o(s.size());
   std::iota(o.begin(), o.end(), 0);
@@ -18,6 +20,8 @@ std::vector<std::size_t> id_order(const Snapshot& s) {
     std::sort(o.begin(), o.end(), [&](auto a, auto b) { return s.id[a] < s.id[b]; });
   return o;
 }
+
+}  // namespace
 
 Pass1 first_pass(const SnapshotSource& source, std::size_t S, const Regions& R) {
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();

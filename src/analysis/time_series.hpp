@@ -31,7 +31,4 @@ struct Pass1 {
 // grain_mass is the mean grain volume (m^3; the caller multiplies by the density).
 Pass1 first_pass(const SnapshotSource& source, std::size_t S, const Regions& R);
 
-// Row order by id (snapshots are written sorted; this guards against other writers).
-std::vector<std::size_t> id_order(const Snapshot& s);
-
 }  // namespace hf::analysis
