@@ -40,7 +40,7 @@ find_package(tomlplusplus REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json REQUIRED)
 find_package(HDF5 REQUIRED COMPONENTS C)
-find_package(ZLIB REQUIRED)  # CRC-32 of the whole-file digests (src/durable.hpp)
+find_package(ZLIB REQUIRED)  # CRC-32 of the whole-file digests (src/io/durable.hpp)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3 REQUIRED IMPORTED_TARGET fftw3)
 
@@ -57,9 +57,11 @@ if(HOPPERFLOW_NATIVE)
   target_compile_options(hf_kernels INTERFACE -march=native)
 endif()
 
-# src/: scenes, configuration, I/O, run driver and the analysis stage.
-file(GLOB HF_CORE_SOURCES CONFIGURE_DEPENDS src/*.cpp src/analysis/*.cpp)
-list(FILTER HF_CORE_SOURCES EXCLUDE REGEX ".*/src/main\\.cpp$")
+# src/, one folder a layer (ARCHITECTURE.md): scene/ (configuration, scene builder, hopper fill),
+# io/ (durable files, HDF5, snapshots, checkpoints, XDMF, packing readers), run/ (the run driver
+# and `check`), analysis/ (the analysis stages); cli/ holds the command line (main).
+file(GLOB HF_CORE_SOURCES CONFIGURE_DEPENDS src/scene/*.cpp src/io/*.cpp src/run/*.cpp
+     src/analysis/*.cpp)
 add_library(hf_core STATIC ${HF_CORE_SOURCES})
 target_include_directories(hf_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src ${HDF5_INCLUDE_DIRS})
 target_link_libraries(hf_core PUBLIC hf_kernels Eigen3::Eigen tomlplusplus::tomlplusplus
@@ -67,7 +69,7 @@ target_link_libraries(hf_core PUBLIC hf_kernels Eigen3::Eigen tomlplusplus::toml
                                      ${HDF5_C_LIBRARIES} ZLIB::ZLIB)
 target_compile_definitions(hf_core PUBLIC HOPPERFLOW_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
-add_executable(hopperflow src/main.cpp)
+add_executable(hopperflow src/cli/main.cpp)
 target_link_libraries(hopperflow PRIVATE hf_core)
 set_target_properties(hopperflow PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 

@@ -51,13 +51,13 @@
 #include <string>
 #include <vector>
 
-#include "checkpoint.hpp"
-#include "config.hpp"
 #include "engine.hpp"
 #include "forces.hpp"
-#include "hopper_fill.hpp"
-#include "scene.hpp"
-#include "snapshot_io.hpp"
+#include "io/checkpoint.hpp"
+#include "io/snapshot_io.hpp"
+#include "scene/config.hpp"
+#include "scene/hopper_fill.hpp"
+#include "scene/scene.hpp"
 
 namespace {
 

@@ -3,9 +3,9 @@
 # coverage of our readers. scripts/fuzz.sh builds them into build-fuzz/ and runs each.
 # Only the sources the readers need, instrumented (the run driver and the analysis pipeline, slow
 # to compile with the sanitizers, are left out of the fuzz build).
-set(HF_FUZZ_SOURCES config.cpp packing.cpp snapshot_io.cpp h5util.cpp durable.cpp checkpoint.cpp
-                    scene.cpp hopper_fill.cpp initial_overlap.cpp analysis/run_input.cpp
-                    analysis/discharge.cpp)
+set(HF_FUZZ_SOURCES scene/config.cpp scene/scene.cpp scene/hopper_fill.cpp
+                    scene/initial_overlap.cpp io/packing.cpp io/snapshot_io.cpp io/h5util.cpp
+                    io/durable.cpp io/checkpoint.cpp analysis/run_input.cpp analysis/discharge.cpp)
 list(TRANSFORM HF_FUZZ_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/src/)
 add_library(hf_fuzz_core STATIC ${HF_FUZZ_SOURCES})
 target_include_directories(hf_fuzz_core PUBLIC ${PROJECT_SOURCE_DIR}/src ${HDF5_INCLUDE_DIRS})

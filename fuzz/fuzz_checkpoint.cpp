@@ -7,9 +7,9 @@
 #include <fstream>
 #include <sstream>
 
-#include "checkpoint.hpp"
 #include "fuzz_common.hpp"
-#include "scene.hpp"
+#include "io/checkpoint.hpp"
+#include "scene/scene.hpp"
 
 namespace {
 

@@ -14,7 +14,7 @@
 #include <string>
 #include <string_view>
 
-#include "durable.hpp"
+#include "io/durable.hpp"
 
 namespace hf::fuzz {
 
@@ -42,16 +42,14 @@ inline std::string write_input(const std::string& name, std::string_view bytes) 
 
 // The bytes of an HDF5 target's file. The first input byte picks the mode:
 //   even: the rest is the file as it is (the digest check comes first: a mutated sealed file is
-//         nearly always refused there; a file starting with HDF5's own signature is an older
-//         file without a digest and goes straight to HDF5);
+//         nearly always refused there, and a plain HDF5 file without a digest always is);
 //   odd:  the rest is the HDF5 image behind the digest block: the harness prepends the 512-byte
 //         block and seals it (durable::seal), so every mutation reaches HDF5 and our readers.
 //
 // HF_FUZZ_HDF5=digest (what CI runs, scripts/fuzz.sh's default) keeps to the bytes a damaged
-// file can present: the odd mode and raw files starting with HDF5's signature (older files
-// without a digest) are skipped (an empty file, refused at once), so only the digest check and
-// what passes it are fuzzed. HF_FUZZ_HDF5=deep runs both modes: HDF5's own parser then sees
-// every mutation, and finds crashes inside Debian's HDF5 1.10 (fuzz/README.md).
+// file can present: the odd mode is skipped (an empty file, refused at once), so only the
+// digest check and what passes it are fuzzed. HF_FUZZ_HDF5=deep runs both modes: HDF5's own
+// parser then sees every mutation, and finds crashes inside Debian's HDF5 1.10 (fuzz/README.md).
 inline bool hdf5_deep() {
   static const bool deep = [] {
     const char* v = std::getenv("HF_FUZZ_HDF5");
@@ -63,7 +61,7 @@ inline bool hdf5_deep() {
 inline std::string hdf5_file_bytes(const std::uint8_t* data, std::size_t size) {
   if (size == 0) return {};
   const std::string_view rest(reinterpret_cast<const char*>(data) + 1, size - 1);
-  if (!hdf5_deep() && ((data[0] & 1) != 0 || rest.substr(0, 4) == "\x89HDF")) return {};
+  if (!hdf5_deep() && (data[0] & 1) != 0) return {};
   if ((data[0] & 1) == 0) return std::string(rest);
   std::string image(durable::kUserBlock, '\0');
   image.append(rest);

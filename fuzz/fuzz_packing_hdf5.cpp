@@ -1,4 +1,4 @@
-// The packing reader for HDF5 files ([packing] of a scene, src/packing.hpp): a hopperflow
+// The packing reader for HDF5 files ([packing] of a scene, src/io/packing.hpp): a hopperflow
 // snapshot or checkpoint, with format "auto" (the format found from the file's attribute, the
 // path a user's scene takes by default). Both modes of fuzz_common.hpp. A rejected file is a
 // ConfigError.
@@ -6,7 +6,7 @@
 #include <cstdint>
 
 #include "fuzz_common.hpp"
-#include "packing.hpp"
+#include "io/packing.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   hf::PackingSpec p;

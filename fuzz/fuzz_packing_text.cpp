@@ -1,11 +1,11 @@
-// The packing readers for text files ([packing] of a scene, src/packing.hpp): built twice, as
+// The packing readers for text files ([packing] of a scene, src/io/packing.hpp): built twice, as
 // fuzz_packing_csv (HF_PACKING_FORMAT "csv": hopperflow's CSV export) and fuzz_packing_lammps
 // ("lammps": a LAMMPS data file of atom_style sphere). A rejected file is a ConfigError.
 #include <cstddef>
 #include <cstdint>
 
 #include "fuzz_common.hpp"
-#include "packing.hpp"
+#include "io/packing.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   hf::PackingSpec p;

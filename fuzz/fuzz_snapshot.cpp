@@ -5,7 +5,7 @@
 #include <cstdint>
 
 #include "fuzz_common.hpp"
-#include "snapshot_io.hpp"
+#include "io/snapshot_io.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   const std::string path = hf::fuzz::write_input("snap.h5", hf::fuzz::hdf5_file_bytes(data, size));

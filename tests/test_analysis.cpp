@@ -34,7 +34,7 @@
 #include "analysis/stats.hpp"
 #include "analysis/steady_window.hpp"
 #include "analysis/time_series.hpp"
-#include "snapshot_io.hpp"
+#include "io/snapshot_io.hpp"
 
 namespace fs = std::filesystem;
 using namespace hf::analysis;

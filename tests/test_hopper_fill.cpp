@@ -4,7 +4,7 @@
 #include <string>
 
 #include "engine.hpp"
-#include "hopper_fill.hpp"
+#include "scene/hopper_fill.hpp"
 
 namespace {
 

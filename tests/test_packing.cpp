@@ -28,13 +28,13 @@
 #include <string>
 #include <vector>
 
-#include "config.hpp"
 #include "engine.hpp"
-#include "h5util.hpp"
-#include "initial_overlap.hpp"
-#include "packing.hpp"
-#include "scene.hpp"
-#include "snapshot_io.hpp"
+#include "io/h5util.hpp"
+#include "io/packing.hpp"
+#include "io/snapshot_io.hpp"
+#include "scene/config.hpp"
+#include "scene/initial_overlap.hpp"
+#include "scene/scene.hpp"
 
 namespace {
 

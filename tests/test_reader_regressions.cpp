@@ -11,8 +11,8 @@
 #include <string>
 
 #include "analysis/run_input.hpp"
-#include "h5util.hpp"
-#include "snapshot_io.hpp"
+#include "io/h5util.hpp"
+#include "io/snapshot_io.hpp"
 
 namespace {
 

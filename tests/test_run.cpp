@@ -36,12 +36,13 @@
 #include <thread>
 #include <vector>
 
-#include "checkpoint.hpp"
-#include "config.hpp"
 #include "engine.hpp"
-#include "hopper_fill.hpp"
-#include "scene.hpp"
-#include "snapshot_io.hpp"
+#include "io/checkpoint.hpp"
+#include "io/durable.hpp"
+#include "io/snapshot_io.hpp"
+#include "scene/config.hpp"
+#include "scene/hopper_fill.hpp"
+#include "scene/scene.hpp"
 
 extern char** environ;
 
@@ -1609,6 +1610,93 @@ TEST(Reliability, EveryDamagedCheckpointOrSnapshotIsDetectedNeverRead) {
   std::ofstream(f, std::ios::binary | std::ios::trunc) << ckpt;
   EXPECT_NO_THROW(checkpoint_step(bad.parent_path() / "straight"));
   EXPECT_GT(tried, 100);
+}
+
+// A file without the digest block (a plain HDF5 file: another program's, or a hopperflow from
+// before digests) is refused everywhere it could be read, since its damage could not be seen.
+// Control: the same HDF5 bytes sealed again read, so the refusal is the missing digest alone.
+TEST(Reliability, FilesWithoutADigestAreRefusedAsUnverifiable) {
+  const fs::path& a = straight_run();
+  const hf::SceneSpec s = hf::load_scene((a / "scene.toml").string());
+  const std::string ckpt = slurp(a / "checkpoint.h5");
+  const std::string snap = slurp(hf::list_snapshots(a.string()).at(2));
+  const fs::path d = fresh("no_digest");
+  fs::create_directories(d);
+  const auto write = [&](const std::string& name, const std::string& bytes) {
+    std::ofstream((d / name).string(), std::ios::binary | std::ios::trunc) << bytes;
+    return (d / name).string();
+  };
+  const auto plain = [](const std::string& sealed) {
+    return sealed.substr(hf::durable::kUserBlock);
+  };
+  ASSERT_EQ(plain(ckpt).substr(1, 3), "HDF");  // what is left is HDF5's own file
+  const auto expect_unverifiable = [](const std::function<void()>& read) {
+    try {
+      read();
+      ADD_FAILURE() << "a file without a digest was read";
+    } catch (const hf::IoError& e) {
+      EXPECT_NE(std::string(e.what()).find("unverifiable"), std::string::npos) << e.what();
+    }
+  };
+  const std::string c = write("checkpoint.h5", plain(ckpt));
+  expect_unverifiable([&] {
+    hf::Engine e;
+    hf::build_structure(s, e);
+    auto hc = hf::make_hopper_controller(s, e);
+    hf::RunCounters rc;
+    hf::read_checkpoint(c, e, &*hc, rc);
+  });
+  const std::string p = write("snap.h5", plain(snap));
+  expect_unverifiable([&] { hf::read_snapshot(p); });
+  // Sealed again, the same bytes are accepted.
+  std::string resealed = std::string(hf::durable::kUserBlock, '\0') + plain(snap);
+  hf::durable::seal(resealed);
+  const std::string r = write("resealed.h5", resealed);
+  EXPECT_NO_THROW(hf::read_snapshot(r));
+}
+
+// A run written before digests (its HDF5 files plain): check names each file, seal gives them
+// their digest block, and the sealed files are byte for byte those this hopperflow writes. A
+// legacy file that does not read is left as it was, and seal exits 1.
+TEST(Reliability, SealGivesALegacyRunItsDigestsByteIdentical) {
+  const fs::path& a = straight_run();
+  const fs::path b = copy_run(a, "legacy");
+  std::vector<fs::path> h5 = {b / "checkpoint.h5", b / "checkpoint.prev.h5"};
+  for (const auto& f : hf::list_snapshots(b.string())) h5.emplace_back(f);
+  std::map<fs::path, std::string> sealed;
+  for (const auto& f : h5) {
+    sealed[f] = slurp(f);
+    std::ofstream(f, std::ios::binary | std::ios::trunc)
+        << sealed[f].substr(hf::durable::kUserBlock);
+  }
+  const fs::path report = base_dir() / "seal_out.txt";
+  const auto run = [&](const std::string& cmd, const fs::path& dir) {
+    const std::string line = std::string("'") + HOPPERFLOW_BINARY + "' " + cmd + " '" +
+                             dir.string() + "' > '" + report.string() + "' 2>&1";
+    return std::system(line.c_str()) >> 8;
+  };
+  EXPECT_EQ(run("check", b), 1);
+  EXPECT_NE(slurp(report).find("unverifiable"), std::string::npos) << slurp(report);
+  // One legacy snapshot cut short: seal refuses it and leaves it, and seals the rest.
+  const std::string cut = sealed[h5[3]].substr(hf::durable::kUserBlock, 3000);
+  std::ofstream(h5[3], std::ios::binary | std::ios::trunc) << cut;
+  EXPECT_EQ(run("seal", b), 1);
+  EXPECT_NE(slurp(report).find("DAMAGED  snapshots/" + h5[3].filename().string()),
+            std::string::npos)
+      << slurp(report);
+  EXPECT_EQ(slurp(h5[3]), cut);
+  // Restored, it seals; every file is then the one the run wrote, and check passes.
+  std::ofstream(h5[3], std::ios::binary | std::ios::trunc)
+      << sealed[h5[3]].substr(hf::durable::kUserBlock);
+  EXPECT_EQ(run("seal", b), 0) << slurp(report);
+  EXPECT_NE(slurp(report).find("1 sealed, " + std::to_string(h5.size() - 1) + " had a digest"),
+            std::string::npos)
+      << slurp(report);
+  for (const auto& f : h5) EXPECT_EQ(slurp(f), sealed[f]) << f;
+  EXPECT_EQ(run("check", b), 0) << slurp(report);
+  EXPECT_EQ(run("seal", b), 0);  // nothing left to do
+  for (const auto& e : fs::recursive_directory_iterator(b))
+    EXPECT_NE(e.path().extension(), ".sealing") << e.path();
 }
 
 TEST(Reliability, CheckReportsSoundRunsAndNamesDamagedFiles) {

@@ -13,7 +13,7 @@
 #include "analysis/ranges.hpp"
 #include "analysis/snapshot_source.hpp"
 #include "analysis/stats.hpp"
-#include "snapshot_io.hpp"
+#include "io/snapshot_io.hpp"
 
 namespace hf::analysis {
 

@@ -95,6 +95,7 @@ Periodicity periodicity(const std::vector<SeriesSpec>& series, double f_reins,
       CsvWriter w(P(csv), {"frequency_hz", "psd", "background", "threshold"});
       for (std::size_t k = 0; k < spec.frequency.size(); ++k)
         w.row({spec.frequency[k], spec.psd[k], spec.background[k], spec.threshold[k]});
+      w.commit();
     }
     sj["csv"] = csv;
     sj["dt_s"] = spec.dt;
@@ -160,6 +161,38 @@ Periodicity periodicity(const std::vector<SeriesSpec>& series, double f_reins,
     peak_lines.push_back(line.str());
   }
   return r;
+}
+
+std::vector<SeriesSpec> periodicity_series(const Pass1& p1, std::size_t k0, std::size_t k1,
+                                           const std::vector<double>& bulk_speed,
+                                           const OrificeFlux& fx, const DischargeRate& dr,
+                                           double orifice_h, double bulk_lo, double bulk_hi) {
+  SeriesSpec a{"orifice_speed",
+               "mean speed of grains with z_o <= z <= z_o + " + fmt(orifice_h) + " m",
+               "m/s",
+               {},
+               {}};
+  SeriesSpec b{"bulk_speed",
+               "mean speed of grains with " + fmt(bulk_lo) + " <= rho <= " + fmt(bulk_hi) + " m",
+               "m/s",
+               {},
+               {}};
+  for (std::size_t k = k0; k < k1; ++k) {
+    a.t.push_back(p1.t[k]);
+    a.x.push_back(p1.orifice_speed[k]);
+    b.t.push_back(p1.t[k]);
+    b.x.push_back(bulk_speed[k]);
+  }
+  SeriesSpec f{"orifice_flux", "grains crossing the orifice plane per snapshot interval",
+               "grains/s", fx.series_t, fx.series};
+  SeriesSpec r{
+      "reinsertion", "reinsertion record (grains/s per reinsertion interval)", "grains/s", {}, {}};
+  for (std::size_t j = 0; j < dr.t_hi.size(); ++j)
+    if (dr.used[j]) {
+      r.t.push_back(dr.t_hi[j]);
+      r.x.push_back(dr.rate_series[j]);
+    }
+  return {a, b, f, r};
 }
 
 }  // namespace hf::analysis

@@ -8,7 +8,10 @@
 #include <string>
 #include <vector>
 
+#include "analysis/discharge.hpp"
+#include "analysis/orifice_flux.hpp"
 #include "analysis/spectrum.hpp"
+#include "analysis/time_series.hpp"
 
 namespace hf::analysis {
 
@@ -27,7 +30,15 @@ struct Periodicity {
   std::vector<std::string> warnings;
 };
 
-// f_reins: the reinsertion frequency (Hz; NaN: none). Throws IoError when a CSV cannot be
+// The steady window's series whose spectra are taken: the mean speeds of the orifice region
+// (z_o <= z <= z_o + orifice_h) and of the bulk region (bulk_lo <= rho <= bulk_hi, m) per
+// snapshot of [k0, k1), the orifice flux per interval and the reinsertion record's rate.
+std::vector<SeriesSpec> periodicity_series(const Pass1& p1, std::size_t k0, std::size_t k1,
+                                           const std::vector<double>& bulk_speed,
+                                           const OrificeFlux& fx, const DischargeRate& dr,
+                                           double orifice_h, double bulk_lo, double bulk_hi);
+
+// f_reins: the reinsertion frequency (Hz; NaN: none). Throws AnalysisError when a CSV cannot be
 // written.
 Periodicity periodicity(const std::vector<SeriesSpec>& series, double f_reins,
                         const SpectrumOptions& so, const std::string& out_dir);

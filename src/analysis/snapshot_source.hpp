@@ -5,7 +5,7 @@
 #include <cstddef>
 #include <functional>
 
-#include "snapshot_io.hpp"
+#include "io/snapshot_io.hpp"
 
 namespace hf::analysis {
 

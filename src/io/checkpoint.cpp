@@ -1,11 +1,11 @@
-#include "checkpoint.hpp"
+#include "io/checkpoint.hpp"
 
 #include <fcntl.h>
 #include <unistd.h>
 
 #include <cstdlib>
 
-#include "h5util.hpp"
+#include "io/h5util.hpp"
 
 namespace hf {
 

@@ -15,7 +15,7 @@
 #include <string_view>
 #include <vector>
 
-#include "snapshot_io.hpp"  // IoError
+#include "io/snapshot_io.hpp"  // IoError
 
 namespace hf::durable {
 
@@ -43,9 +43,10 @@ std::string read_file(const std::string& path);
 constexpr std::size_t kUserBlock = 512;
 // Fills the user block of an HDF5 image (image.size() > kUserBlock) with its digest.
 void seal(std::string& image);
-// Checks the digest of a file's bytes. Returns false for a file without one (written before
-// digests existed: starts with HDF5's own signature); throws IoError saying what is damaged.
-bool verify(std::string_view bytes);
+// Checks the digest of a file's bytes; throws IoError saying what is damaged. A file without a
+// digest (it starts with HDF5's own signature: written by another program, or by a hopperflow
+// from before digests existed) is refused too, since nothing could tell its damage from data.
+void verify(std::string_view bytes);
 
 std::uint32_t crc32(std::uint32_t crc, std::string_view bytes);
 

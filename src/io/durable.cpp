@@ -1,4 +1,4 @@
-#include "durable.hpp"
+#include "io/durable.hpp"
 
 #include <fcntl.h>
 #include <sys/stat.h>
@@ -174,8 +174,13 @@ void seal(std::string& image) {
   put_u64(image.data() + 16, c);
 }
 
-bool verify(std::string_view b) {
-  if (b.size() >= 8 && std::memcmp(b.data(), kHdf5Signature, 8) == 0) return false;
+void verify(std::string_view b) {
+  if (b.size() >= 8 && std::memcmp(b.data(), kHdf5Signature, 8) == 0)
+    throw IoError(
+        "unverifiable: a plain HDF5 file without hopperflow's digest block (written by "
+        "another program, or by a hopperflow from before digests existed), so damage "
+        "in it could not be detected (a run's files from before digests: hopperflow seal "
+        "RUN_DIR)");
   if (b.size() <= kUserBlock || std::memcmp(b.data(), kMagic, 8) != 0)
     throw IoError("damaged: no hopperflow digest at the start of the file (" +
                   std::to_string(b.size()) + " bytes; truncated or overwritten?)");
@@ -193,7 +198,6 @@ bool verify(std::string_view b) {
                   static_cast<unsigned long long>(want));
     throw IoError(m);
   }
-  return true;
 }
 
 void AppendFile::open(const std::string& path, std::string_view site) {

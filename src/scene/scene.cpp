@@ -1,13 +1,13 @@
-#include "scene.hpp"
+#include "scene/scene.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <sstream>
 
 #include "contact_table.hpp"
-#include "hopper_fill.hpp"
-#include "initial_overlap.hpp"
-#include "packing.hpp"
+#include "io/packing.hpp"
+#include "scene/hopper_fill.hpp"
+#include "scene/initial_overlap.hpp"
 
 namespace hf {
 

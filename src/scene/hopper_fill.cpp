@@ -1,4 +1,4 @@
-#include "hopper_fill.hpp"
+#include "scene/hopper_fill.hpp"
 
 #include <algorithm>
 #include <cmath>

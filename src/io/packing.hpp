@@ -9,7 +9,7 @@
 #include <string>
 #include <vector>
 
-#include "config.hpp"
+#include "scene/config.hpp"
 #include "vec3.hpp"
 
 namespace hf {

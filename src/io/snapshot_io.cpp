@@ -1,11 +1,11 @@
-#include "snapshot_io.hpp"
+#include "io/snapshot_io.hpp"
 
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <numeric>
 
-#include "h5util.hpp"
+#include "io/h5util.hpp"
 
 namespace hf {
 

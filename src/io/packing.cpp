@@ -1,4 +1,4 @@
-#include "packing.hpp"
+#include "io/packing.hpp"
 
 #include <hdf5.h>
 
@@ -14,8 +14,8 @@
 #include <string_view>
 
 #include "contact_table.hpp"  // kWallKeyBase: grain ids must stay below the wall keys
-#include "h5util.hpp"
-#include "snapshot_io.hpp"
+#include "io/h5util.hpp"
+#include "io/snapshot_io.hpp"
 
 namespace hf {
 
@@ -171,7 +171,7 @@ class QuietHdf5 {
 };
 
 const char* const kSnapshotSets[] = {"id", "radius", "position", "velocity", "angular_velocity"};
-// The particle datasets of a checkpoint, as src/checkpoint.cpp writes them ("particles_" + the
+// The particle datasets of a checkpoint, as src/io/checkpoint.cpp writes them ("particles_" + the
 // ParticleArrays field). Only these five are read, never the neighbour data, so the packing
 // reader does not depend on the rest of the checkpoint's layout. Keep in step with checkpoint.cpp.
 const char* const kCheckpointSets[] = {"particles_id", "particles_radius", "particles_pos",

@@ -1,4 +1,4 @@
-#include "h5util.hpp"
+#include "io/h5util.hpp"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -66,15 +66,14 @@ std::string build_image(const std::function<void(hid_t)>& fill) {
   return image;
 }
 
-Handle open_file(const std::string& path, bool* had_digest) {
+Handle open_file(const std::string& path) {
   configure_error_printing();
   if (!std::filesystem::exists(path)) throw IoError("no such file: " + path);
   std::string bytes = durable::read_file(path);
-  const bool digest = durable::verify(bytes);  // throws for a damaged file
-  if (had_digest) *had_digest = digest;
+  durable::verify(bytes);  // throws for a damaged or unverifiable file
   // HDF5 opens the verified bytes (after the digest block: the core driver's image starts at
   // the superblock), not the file again, so what is read is what was checked.
-  const std::size_t skip = digest ? durable::kUserBlock : 0;
+  const std::size_t skip = durable::kUserBlock;
   Handle fapl(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, "make file-access properties");
   if (H5Pset_fapl_core(fapl, 1 << 20, 0) < 0 ||
       H5Pset_file_image(fapl, bytes.data() + skip, bytes.size() - skip) < 0)

@@ -1,12 +1,12 @@
-#include "xdmf.hpp"
+#include "io/xdmf.hpp"
 
 #include <cstdio>
 #include <filesystem>
 #include <sstream>
 
-#include "durable.hpp"
-#include "h5util.hpp"
-#include "snapshot_io.hpp"
+#include "io/durable.hpp"
+#include "io/h5util.hpp"
+#include "io/snapshot_io.hpp"
 
 namespace hf {
 

@@ -1,4 +1,4 @@
-#include "config.hpp"
+#include "scene/config.hpp"
 
 #include <toml++/toml.h>
 
@@ -23,7 +23,10 @@ std::string fmt(double v) {
   return o.str();
 }
 std::string fmt(Vec3 v) {
-  return "[" + fmt(v.x) + ", " + fmt(v.y) + ", " + fmt(v.z) + "]";
+  // Appended piece by piece: "[" + std::string trips g++ 12's false -Wrestrict warning.
+  std::string s = "[";
+  s.append(fmt(v.x)).append(", ").append(fmt(v.y)).append(", ").append(fmt(v.z)).append("]");
+  return s;
 }
 
 // A TOML basic string: quoted, with backslash, quote and control characters escaped.

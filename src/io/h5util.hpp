@@ -9,8 +9,8 @@
 #include <string_view>
 #include <vector>
 
-#include "durable.hpp"
-#include "snapshot_io.hpp"
+#include "io/durable.hpp"
+#include "io/snapshot_io.hpp"
 
 namespace hf::h5 {
 
@@ -45,7 +45,7 @@ class Handle {
 // Opens a hopperflow HDF5 file for reading: the whole file is read, its digest verified
 // (durable.hpp; any damaged byte is an IoError naming the file) and HDF5 opens the verified bytes
 // from memory. *had_digest (if given) says whether the file has one (older files do not).
-Handle open_file(const std::string& path, bool* had_digest = nullptr);
+Handle open_file(const std::string& path);
 
 void write_array(hid_t file, const std::string& name, hid_t type, const void* data,
                  std::uint64_t rows, std::uint64_t cols);

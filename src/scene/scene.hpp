@@ -8,8 +8,8 @@
 #include <string>
 #include <vector>
 
-#include "config.hpp"
 #include "engine.hpp"
+#include "scene/config.hpp"
 
 namespace hf {
 

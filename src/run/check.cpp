@@ -1,4 +1,4 @@
-#include "check.hpp"
+#include "run/check.hpp"
 
 #include <charconv>
 #include <cmath>
@@ -8,14 +8,14 @@
 #include <string_view>
 #include <vector>
 
-#include "checkpoint.hpp"
-#include "config.hpp"
-#include "durable.hpp"
 #include "engine.hpp"
-#include "h5util.hpp"
-#include "run.hpp"
-#include "scene.hpp"
-#include "snapshot_io.hpp"
+#include "io/checkpoint.hpp"
+#include "io/durable.hpp"
+#include "io/h5util.hpp"
+#include "io/snapshot_io.hpp"
+#include "run/run.hpp"
+#include "scene/config.hpp"
+#include "scene/scene.hpp"
 
 namespace hf {
 
@@ -270,6 +270,68 @@ int check_run_dir(const std::string& dir_s, std::ostream& out) {
   }
   out << r.damaged_count() << " damaged\n";
   return 1;
+}
+
+int seal_run_dir(const std::string& dir_s, std::ostream& out) {
+  const fs::path dir(dir_s);
+  if (!fs::exists(dir / "scene.toml")) {
+    out << "error: " << dir_s << " is not a run directory (no scene.toml)\n";
+    return 2;
+  }
+  SceneSpec spec;
+  try {
+    spec = load_scene((dir / "scene.toml").string());
+  } catch (const std::exception& e) {
+    out << "error: scene.toml: " << e.what() << "\n";
+    return 2;
+  }
+  if (spec.hopper && spec.hopper->reinsertion.empty()) spec.hopper->reinsertion = "top";
+  std::vector<fs::path> files;
+  for (const char* name : {"checkpoint.h5", "checkpoint.prev.h5"})
+    if (fs::exists(dir / name)) files.push_back(dir / name);
+  for (const auto& f : list_snapshots(dir.string())) files.emplace_back(f);
+  int sealed = 0, had = 0, failed = 0;
+  for (const fs::path& f : files) {
+    const std::string name = fs::relative(f, dir).string();
+    const bool is_checkpoint = f.parent_path() == dir;
+    const std::string site = is_checkpoint ? "checkpoint" : "snapshot";
+    const std::string sealing = f.string() + ".sealing";
+    try {
+      std::string bytes = durable::read_file(f.string());
+      if (bytes.size() < 8 || bytes.compare(0, 4, "\x89HDF") != 0) {
+        ++had;
+        continue;
+      }
+      bytes.insert(0, durable::kUserBlock, '\0');
+      durable::seal(bytes);
+      durable::write_file(sealing, bytes, site);
+      if (is_checkpoint) {
+        Engine e;
+        build_structure(spec, e);
+        auto hopper = make_hopper_controller(spec, e);
+        RunCounters c;
+        read_checkpoint(sealing, e, hopper ? &*hopper : nullptr, c);
+      } else {
+        read_snapshot(sealing);
+      }
+      durable::write_file(f.string(), bytes, site);
+      fs::remove(sealing);
+      out << "sealed   " << name << '\n';
+      ++sealed;
+    } catch (const durable::WriteError& e) {
+      std::error_code ec;
+      fs::remove(sealing, ec);
+      out << "error: " << name << ": " << e.what() << '\n';
+      return 5;
+    } catch (const std::exception& e) {
+      std::error_code ec;
+      fs::remove(sealing, ec);
+      out << "DAMAGED  " << name << ": " << e.what() << " (left as it was)\n";
+      ++failed;
+    }
+  }
+  out << sealed << " sealed, " << had << " had a digest already, " << failed << " damaged\n";
+  return failed ? 1 : 0;
 }
 
 }  // namespace hf

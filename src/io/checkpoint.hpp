@@ -10,7 +10,7 @@
 #include <string>
 
 #include "engine.hpp"
-#include "scene.hpp"
+#include "scene/scene.hpp"
 
 namespace hf {
 

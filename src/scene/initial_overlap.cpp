@@ -1,4 +1,4 @@
-#include "initial_overlap.hpp"
+#include "scene/initial_overlap.hpp"
 
 #include <algorithm>
 #include <cmath>

@@ -6,10 +6,10 @@
 #include <iostream>
 
 #include "analysis/cli.hpp"
-#include "check.hpp"
-#include "h5util.hpp"
-#include "run.hpp"
-#include "xdmf.hpp"
+#include "io/h5util.hpp"
+#include "io/xdmf.hpp"
+#include "run/check.hpp"
+#include "run/run.hpp"
 
 int main(int argc, char** argv) {
   // OpenMP threads that busy-wait without bound at the step's barriers collapse when another
@@ -75,6 +75,13 @@ int main(int argc, char** argv) {
       "anything is damaged");
   chk->add_option("dir", check_dir, "run directory")->required()->check(CLI::ExistingDirectory);
 
+  std::string seal_dir;
+  CLI::App* seal = app.add_subcommand(
+      "seal",
+      "give the HDF5 files of a run written before digests existed their digest (each must "
+      "read soundly first); exit 0 when every file is sealed, 1 when one does not read");
+  seal->add_option("dir", seal_dir, "run directory")->required()->check(CLI::ExistingDirectory);
+
   std::string xdmf_dir;
   CLI::App* xdmf = app.add_subcommand(
       "xdmf",
@@ -127,6 +134,7 @@ int main(int argc, char** argv) {
   }
   if (exp->parsed()) return hf::export_csv_command(export_dir, export_out);
   if (chk->parsed()) return hf::check_run_dir(check_dir, std::cout);
+  if (seal->parsed()) return hf::seal_run_dir(seal_dir, std::cout);
   if (xdmf->parsed()) {
     try {
       const std::size_t n = hf::write_xdmf_index(xdmf_dir);

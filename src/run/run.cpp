@@ -1,4 +1,4 @@
-#include "run.hpp"
+#include "run/run.hpp"
 
 #include <omp.h>
 #include <unistd.h>
@@ -17,62 +17,23 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
-#include "checkpoint.hpp"
-#include "config.hpp"
-#include "durable.hpp"
-#include "h5util.hpp"
-#include "hopper_fill.hpp"
-#include "scene.hpp"
-#include "snapshot_io.hpp"
+#include "io/checkpoint.hpp"
+#include "io/durable.hpp"
+#include "io/h5util.hpp"
+#include "io/snapshot_io.hpp"
+#include "io/xdmf.hpp"
+#include "run/observers.hpp"
+#include "scene/config.hpp"
+#include "scene/hopper_fill.hpp"
+#include "scene/scene.hpp"
 #include "step_profile.hpp"
-#include "xdmf.hpp"
 
 namespace hf {
 namespace fs = std::filesystem;
 
 namespace {
 
-std::atomic<int> g_signal{0};
-extern "C" void on_signal(int sig) {
-  g_signal.store(sig);
-}
-
-std::string human_time(double s) {
-  std::ostringstream o;
-  if (s >= 3600)
-    o << static_cast<long>(s / 3600) << "h" << std::setw(2) << std::setfill('0')
-      << static_cast<long>(s / 60) % 60 << "m";
-  else if (s >= 60)
-    o << static_cast<long>(s / 60) << "m" << std::setw(2) << std::setfill('0')
-      << static_cast<long>(s) % 60 << "s";
-  else
-    o << std::fixed << std::setprecision(1) << s << "s";
-  return o.str();
-}
-
-void write_text_atomically(const fs::path& p, const std::string& text) {
-  durable::write_file(p.string(), text, "text");
-}
-
-// Legacy VTK polydata (ParaView reads it): points, radius, velocity, angular velocity, id.
-void write_vtk(const fs::path& p, const Snapshot& s) {
-  std::ostringstream o;
-  o << std::setprecision(9);
-  o << "# vtk DataFile Version 3.0\nhopperflow grains t=" << s.time << "\nASCII\n"
-    << "DATASET POLYDATA\nPOINTS " << s.size() << " double\n";
-  for (const Vec3& x : s.position) o << x.x << ' ' << x.y << ' ' << x.z << '\n';
-  o << "VERTICES " << s.size() << ' ' << 2 * s.size() << '\n';
-  for (std::size_t k = 0; k < s.size(); ++k) o << "1 " << k << '\n';
-  o << "POINT_DATA " << s.size() << "\nSCALARS radius double 1\nLOOKUP_TABLE default\n";
-  for (double r : s.radius) o << r << '\n';
-  o << "SCALARS id unsigned_int 1\nLOOKUP_TABLE default\n";
-  for (auto id : s.id) o << id << '\n';
-  o << "VECTORS velocity double\n";
-  for (const Vec3& v : s.velocity) o << v.x << ' ' << v.y << ' ' << v.z << '\n';
-  o << "VECTORS angular_velocity double\n";
-  for (const Vec3& v : s.angular_velocity) o << v.x << ' ' << v.y << ' ' << v.z << '\n';
-  write_text_atomically(p, o.str());
-}
+using run::write_text_atomically;
 
 nlohmann::json run_json(const SceneSpec& s) {
   nlohmann::json j;
@@ -180,7 +141,6 @@ class Runner {
     check_time_step();
     // 2. Now the run directory.
     prepare_dir();
-    install_signals();
     return loop();
   }
 
@@ -217,7 +177,7 @@ class Runner {
     }
     diag_.open((dir_ / "diagnostics.csv").string(), "csv");
     if (hopper_) discharge_.open((dir_ / "discharge.csv").string(), "csv");
-    log_.open(dir_ / "log.txt", std::ios::app);
+    log_.open(dir_ / "log.txt", o_.quiet);
   }
 
   // The latest checkpoint, or when it is damaged or missing the previous one (the message says
@@ -335,229 +295,94 @@ class Runner {
     if (fs::exists(p) && fs::file_size(p) > bytes) fs::resize_file(p, bytes);
   }
 
-  void install_signals() {
-    g_signal.store(0);
-    std::signal(SIGINT, on_signal);
-    std::signal(SIGTERM, on_signal);
-  }
-
-  // Logs a line; on stderr too unless --quiet (errors always go to stderr).
-  void say(const std::string& line, bool error = false) {
-    log_ << line << '\n';
-    log_.flush();
-    if (!o_.quiet || error) {
-      if (tty_) std::cerr << "\r\33[K";
-      std::cerr << line << '\n';
-    }
-  }
-
   std::int64_t steps_of(double t) const { return std::llround(t / spec_.engine.dt); }
-
-  void write_outputs(bool snapshot, bool vtk, bool diag) {
-    if (diag) {
-      const Diagnostics d = e_.diagnostics();
-      e_.check_health(d);
-      check_energy(d);
-      std::ostringstream row;
-      row << std::setprecision(10) << d.time << ',' << d.kinetic << ',' << d.elastic << ','
-          << d.potential << ',' << d.contacts << ',' << d.wall_contacts << ',' << d.max_overlap
-          << ',' << d.rebuilds << '\n';
-      diag_.append(row.str());
-    }
-    if (snapshot || vtk) {
-      const Snapshot s = snapshot_of(e_.particles, e_.time(), e_.step_count);
-      if (snapshot)
-        write_snapshot((dir_ / "snapshots" / snapshot_name(c_.next_snapshot++)).string(), s,
-                       {spec_.output.snapshot_single, spec_.output.snapshot_compression});
-      if (vtk) {
-        char name[40];
-        std::snprintf(name, sizeof name, "grains_%06lld.vtk",
-                      static_cast<long long>(c_.next_vtk++));
-        write_vtk(dir_ / "vtk" / name, s);
-      }
-    }
-  }
-
-  // Contacts only dissipate and walls are static, so K + U_elastic + U_gravity can only fall,
-  // except when the hopper moves grains back on top (the baseline restarts then). A rise of
-  // half the mobile energy between two checks is an integrator adding energy: a blow-up.
-  void check_energy(const Diagnostics& d) {
-    const double E = d.kinetic + d.elastic + d.potential, mobile = d.kinetic + d.elastic;
-    if (energy_ref_valid_ && E - energy_ref_ > 0.5 * energy_mobile_ref_ + 1e-9) {
-      std::ostringstream m;
-      m << "numerical blow-up between t = " << energy_time_ << " s and t = " << d.time
-        << " s: the total energy rose from " << energy_ref_ << " J to " << E
-        << " J although contacts only dissipate";
-      throw NumericalBlowup(m.str() + e_.blowup_advice(d.max_speed));
-    }
-    energy_ref_ = E;
-    energy_mobile_ref_ = mobile;
-    energy_time_ = d.time;
-    energy_ref_valid_ = true;
-  }
-
-  void checkpoint() {
-    c_.diagnostics_bytes = diag_.size();
-    c_.diagnostics_crc32 = diag_.crc();
-    c_.discharge_bytes = hopper_ ? discharge_.size() : 0;
-    c_.discharge_crc32 = hopper_ ? discharge_.crc() : 0;
-    c_.wall_seconds = wall_before_ + seconds_since(start_);
-    write_checkpoint((dir_ / "checkpoint.h5").string(), e_, hopper_ ? &*hopper_ : nullptr, c_);
-    last_ckpt_wall_ = std::chrono::steady_clock::now();
-    last_ckpt_step_ = e_.step_count;
-  }
-
-  static double seconds_since(std::chrono::steady_clock::time_point t) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t).count();
-  }
-
-  void progress(bool force_line) {
-    const double wall = seconds_since(start_);
-    const double done_steps = static_cast<double>(e_.step_count - first_step_);
-    const double rate = wall > 0 ? done_steps * e_.particles.size() / wall : 0;
-    const double left = done_steps > 0 ? (end_step_ - e_.step_count) * wall / done_steps : 0;
-    std::ostringstream o;
-    o << "t = " << std::fixed << std::setprecision(4) << e_.time() << " s (" << std::setprecision(1)
-      << 100.0 * e_.step_count / std::max<std::int64_t>(1, end_step_) << "%)";
-    if (hopper_) o << ", in hopper " << hopper_->grains_in_hopper(e_);
-    o << ", " << std::scientific << std::setprecision(3) << rate << " particle-steps/s"
-      << ", ETA " << human_time(left);
-    if (tty_ && !force_line) {
-      if (!o_.quiet) std::cerr << "\r\33[K" << o.str() << std::flush;
-    } else {
-      say(o.str());
-    }
+  std::int64_t every(double interval) const {
+    return interval > 0 ? std::max<std::int64_t>(1, steps_of(interval)) : 0;
   }
 
   int loop() {
-    tty_ = ::isatty(STDERR_FILENO);
-    start_ = last_ckpt_wall_ = std::chrono::steady_clock::now();
+    using namespace hf::run;
+    start_ = std::chrono::steady_clock::now();
     wall_before_ = c_.wall_seconds;
     first_step_ = e_.step_count;
-    end_step_ = steps_of(spec_.duration);
-    const std::int64_t snap_every =
-        std::max<std::int64_t>(1, steps_of(spec_.output.snapshot_interval));
-    const std::int64_t diag_every =
-        std::max<std::int64_t>(1, steps_of(spec_.output.diagnostics_interval));
-    const std::int64_t vtk_every =
-        spec_.output.vtk_interval > 0
-            ? std::max<std::int64_t>(1, steps_of(spec_.output.vtk_interval))
-            : 0;
-    const std::int64_t ckpt_every =
-        spec_.output.checkpoint_interval > 0
-            ? std::max<std::int64_t>(1, steps_of(spec_.output.checkpoint_interval))
-            : 0;
-    if (!fallback_note_.empty()) say(fallback_note_, true);
-    if (restart_) say("no checkpoint in " + dir_.string() + ": starting again from its scene.toml");
-    say(std::string(o_.resume && !restart_ ? "resuming " : "running ") + spec_.name + " (" +
-        std::to_string(e_.particles.size()) + " grains, " + std::to_string(omp_get_max_threads()) +
-        " threads) from t = " + std::to_string(e_.time()) + " s to " +
-        std::to_string(spec_.duration) + " s in " + dir_.string());
-    if (branch())
-      checkpoint();  // resumable from its first moment; its outputs continue the source's
-    else if (!o_.resume || restart_) {
-      write_outputs(true, vtk_every > 0, true);
-      checkpoint();
-    }
-    auto last_progress = std::chrono::steady_clock::now();
-    // The engine runs in chunks up to the next step at which anything outside it happens (an
-    // output, a checkpoint, a hopper event, the end), at most about a quarter of a second of
-    // wall time each, so that signals, wall-clock checkpoints and progress are looked at often.
-    // Chunking changes no result: a step's numbers do not depend on where a chunk ends.
-    auto next_multiple = [](std::int64_t s, std::int64_t every) {
-      return every > 0 ? (s / every + 1) * every : std::numeric_limits<std::int64_t>::max();
-    };
-    double step_seconds = 1e-3;  // wall time per step, measured as we go
-    int code = 0;
+    const std::int64_t end_step = steps_of(spec_.duration);
+    const OutputSpec& out = spec_.output;
+    // The observers, in the order they act after a chunk (observers.hpp).
+    EnergyWatch energy(every(out.diagnostics_interval));
+    std::optional<HopperEvents> hopper_events;
+    if (hopper_) hopper_events.emplace(*hopper_, discharge_, energy);
+    DiagnosticsRecord diagnostics(every(out.diagnostics_interval), diag_);
+    SnapshotSeries snapshots(every(out.snapshot_interval));
+    VtkSeries vtk(every(out.vtk_interval));
+    Checkpoints checkpoints(every(out.checkpoint_interval), out.checkpoint_wall_interval,
+                            wall_before_, diag_, hopper_ ? &discharge_ : nullptr);
+    SignalStop signal_stop(checkpoints);
+    ProgressLine progress(out.progress_interval, first_step_, end_step);
+    std::vector<Observer*> observers;
+    if (hopper_events) observers.push_back(&*hopper_events);
+    for (Observer* o : std::initializer_list<Observer*>{&energy, &diagnostics, &snapshots, &vtk,
+                                                        &checkpoints, &signal_stop, &progress})
+      observers.push_back(o);
+    RunState st{spec_, e_, hopper_ ? &*hopper_ : nullptr, c_, dir_, log_};
+
+    if (!fallback_note_.empty()) log_.say(fallback_note_, true);
+    if (restart_)
+      log_.say("no checkpoint in " + dir_.string() + ": starting again from its scene.toml");
+    log_.say(std::string(o_.resume && !restart_ ? "resuming " : "running ") + spec_.name + " (" +
+             std::to_string(e_.particles.size()) + " grains, " +
+             std::to_string(omp_get_max_threads()) +
+             " threads) from t = " + std::to_string(e_.time()) + " s to " +
+             std::to_string(spec_.duration) + " s in " + dir_.string());
     try {
-      while (e_.step_count < end_step_) {
+      if (branch())
+        checkpoints.write(
+            st);  // resumable from its first moment; its outputs continue the source's
+      else if (!o_.resume || restart_)
+        for (Observer* o : observers) o->at_start(st);
+      // The engine runs in chunks up to the next step at which an observer acts (or the end),
+      // at most about a quarter of a second of wall time each, so that signals, wall-clock
+      // checkpoints and progress are looked at often. Chunking changes no result: a step's
+      // numbers do not depend on where a chunk ends.
+      double step_seconds = 1e-3;  // wall time per step, measured as we go
+      while (e_.step_count < end_step && st.stop_code < 0) {
         const std::int64_t s0 = e_.step_count;
-        std::int64_t target =
-            std::min({end_step_, next_multiple(s0, snap_every), next_multiple(s0, diag_every),
-                      next_multiple(s0, vtk_every), next_multiple(s0, ckpt_every)});
-        if (hopper_) target = std::min(target, hopper_->next_event_step(s0));
+        std::int64_t target = end_step;
+        for (const Observer* o : observers) target = std::min(target, o->next_step(s0));
         const auto cap = static_cast<std::int64_t>(std::clamp(0.25 / step_seconds, 1.0, 4096.0));
         target = std::min(target, s0 + cap);
         const auto t0 = std::chrono::steady_clock::now();
         e_.run(target - s0);
-        step_seconds = std::max(1e-7, seconds_since(t0) / double(target - s0));
-        const std::int64_t s = e_.step_count;
-        if (hopper_) {
-          HopperController::Event ev;
-          if (hopper_->after_step(e_, ev)) {
-            energy_ref_valid_ = false;  // grains were moved by hand
-            if (ev.opened_now) {
-              say("t = " + std::to_string(ev.time) + " s: orifice opened");
-            } else {
-              std::ostringstream row;
-              row << std::setprecision(10) << ev.time << ',' << ev.reinserted << ',' << ev.in_hopper
-                  << '\n';
-              discharge_.append(row.str());
-            }
-            if (ev.clog_detected) {
-              say("t = " + std::to_string(ev.time) + " s: CLOG - no grain has left for " +
-                  std::to_string(spec_.hopper->clog_time) + " s");
-              clogs_++;
-              if (spec_.hopper->stop_on_clog) {
-                code = 4;
-                break;
-              }
-            }
-          }
-        }
-        const bool snap = s % snap_every == 0, diag = s % diag_every == 0,
-                   vtk = vtk_every && s % vtk_every == 0;
-        if (snap || diag || vtk) write_outputs(snap, vtk, diag);
-        if ((ckpt_every && s % ckpt_every == 0) ||
-            (spec_.output.checkpoint_wall_interval > 0 &&
-             seconds_since(last_ckpt_wall_) > spec_.output.checkpoint_wall_interval))
-          checkpoint();
-        if (g_signal.load() != 0) {
-          checkpoint();
-          write_xdmf_index(dir_.string());
-          say("interrupted (signal " + std::to_string(g_signal.load()) +
-              ") at t = " + std::to_string(e_.time()) +
-              " s; checkpoint written. Continue with: hopperflow run "
-              "--resume " +
-              dir_.string());
-          return 130;
-        }
-        const double since = seconds_since(last_progress);
-        if ((tty_ && since > 0.5) || since > spec_.output.progress_interval) {
-          progress(false);
-          last_progress = std::chrono::steady_clock::now();
+        step_seconds = std::max(1e-7, run::seconds_since(t0) / double(target - s0));
+        for (Observer* o : observers) {
+          o->after_chunk(st);
+          if (st.stop_code >= 0) break;
         }
       }
-      // The end state is always on disk: a duration that is not a whole number of snapshot
-      // intervals ends with one more snapshot, off the interval's grid.
-      if (e_.step_count % snap_every != 0) write_outputs(true, false, false);
-      // The end state is checkpointed unless a checkpoint was just written at this step (so the
-      // previous checkpoint stays an earlier state to fall back to).
-      if (last_ckpt_step_ != e_.step_count) checkpoint();
-      progress(true);
-      write_summary(code);
+      if (st.interrupted) return st.stop_code;
+      for (Observer* o : observers) o->at_end(st);
+      write_summary(std::max(st.stop_code, 0), hopper_events ? hopper_events->clogs() : 0);
       write_xdmf_index(dir_.string());
     } catch (const NumericalBlowup& b) {
-      say(std::string("error: ") + b.what(), true);
-      say("the last good checkpoint is " + (dir_ / "checkpoint.h5").string() +
-              " (the blown-up state was not saved)",
-          true);
+      log_.say(std::string("error: ") + b.what(), true);
+      log_.say("the last good checkpoint is " + (dir_ / "checkpoint.h5").string() +
+                   " (the blown-up state was not saved)",
+               true);
       return 3;
     } catch (const durable::WriteError& w) {
       // The file being written was never put under its final name; the checkpoints on disk are
       // whole, so the run continues from the last of them once the fault is gone.
-      say(std::string("error: ") + w.what(), true);
-      say("stopped at t = " + std::to_string(e_.time()) +
-              " s; nothing damaged was kept. Once there is space: hopperflow run --resume " +
-              dir_.string(),
-          true);
+      log_.say(std::string("error: ") + w.what(), true);
+      log_.say("stopped at t = " + std::to_string(e_.time()) +
+                   " s; nothing damaged was kept. Once there is space: hopperflow run --resume " +
+                   dir_.string(),
+               true);
       return 5;
     }
-    return code;
+    return std::max(st.stop_code, 0);
   }
 
-  void write_summary(int code) {
-    const double wall = seconds_since(start_);
+  void write_summary(int code, int clogs) {
+    const double wall = run::seconds_since(start_);
     const double rate =
         wall > 0 ? double(e_.step_count - first_step_) * e_.particles.size() / wall : 0;
     nlohmann::json j;
@@ -584,7 +409,7 @@ class Runner {
       }
       j["step_profile"] = {
           {"unit", "ms per step, per thread"}, {"steps", pr.steps}, {"phases", ph}};
-      say(table.str());
+      log_.say(table.str());
     }
     j["neighbor_rebuilds"] = e_.neighbors.rebuilds;
     j["stopped_by_clog"] = code == 4;
@@ -592,12 +417,12 @@ class Runner {
       const auto st = hopper_->state();
       j["hopper"] = {{"discharged_grains", st.discharged},
                      {"clogged_at_end", st.clogged},
-                     {"clog_events", clogs_},
+                     {"clog_events", clogs},
                      {"grains_in_hopper", hopper_->grains_in_hopper(e_)}};
     }
     write_text_atomically(dir_ / "summary.json", j.dump(2) + "\n");
-    say("done: " + std::to_string(e_.step_count) + " steps, " + human_time(wall) + " wall, " +
-        std::to_string(rate) + " particle-steps/s; results in " + dir_.string());
+    log_.say("done: " + std::to_string(e_.step_count) + " steps, " + run::human_time(wall) +
+             " wall, " + std::to_string(rate) + " particle-steps/s; results in " + dir_.string());
   }
 
   RunOptions o_;
@@ -607,19 +432,14 @@ class Runner {
   std::optional<HopperController> hopper_;
   RunCounters c_;
   durable::AppendFile diag_, discharge_;
-  std::ofstream log_;
-  std::int64_t last_ckpt_step_ = -1;
+  run::RunLog log_;
   bool restart_ = false;       // --resume of a run killed before its first checkpoint
   std::string damaged_;        // the latest checkpoint when it was damaged (resumed from prev)
   std::string fallback_note_;  // what the fallback to the previous checkpoint cost
-  bool tty_ = false;
-  std::chrono::steady_clock::time_point start_, last_ckpt_wall_;
+  std::chrono::steady_clock::time_point start_;
   double wall_before_ = 0;
-  std::int64_t first_step_ = 0, end_step_ = 0;
+  std::int64_t first_step_ = 0;
   Integrator from_integrator_ = Integrator::kGear;  // a branch's source integrator
-  int clogs_ = 0;
-  bool energy_ref_valid_ = false;
-  double energy_ref_ = 0, energy_mobile_ref_ = 0, energy_time_ = 0;
 };
 
 }  // namespace
