@@ -7,7 +7,7 @@ REV defaults to the work tree. A function is a line that opens a body with `) {`
 `) override {`, ...) outside a string, at any indentation, that is not a control statement or a
 lambda; its length runs to the brace that closes it. A heuristic for C++ as this repository
 writes it (clang-format'ed), good enough to rank functions; --over L exits 1 when one is longer
-than L lines and has no "long:" comment on the line above its header giving the reason.
+than L lines and the comment block above its header gives no reason ("long: ...").
 """
 import argparse
 import re
@@ -66,7 +66,11 @@ def functions(path, text):
             if depth <= 0 and k >= i:
                 break
             k += 1
-        reason = j > 0 and "long:" in lines[j - 1]
+        # a reason: "long:" in the comment block right above the header
+        c, reason = j - 1, False
+        while c >= 0 and lines[c].strip().startswith("//"):
+            reason = reason or "long:" in lines[c]
+            c -= 1
         out.append((k - j + 1, f"{path}:{j + 1}", name.group(1), reason))
     return out
 

@@ -38,6 +38,8 @@ void length_option(CLI::App* sub, const std::string& name, std::string& target,
 
 }  // namespace
 
+// long: one CLI11 declaration per option of analyze and compare (each with its help text, as
+// docs/analysis.md lists them); a list, read top to bottom.
 void register_analysis_commands(CLI::App& app) {
   // ---- analyze ----
   auto A = std::make_shared<AnalyzeArgs>();

@@ -11,6 +11,8 @@
 #include "run/check.hpp"
 #include "run/run.hpp"
 
+// long: one CLI11 declaration per subcommand and option, then one dispatch per subcommand, read
+// top to bottom as the command's reference; splitting it would scatter the options' help.
 int main(int argc, char** argv) {
   // OpenMP threads that busy-wait without bound at the step's barriers collapse when another
   // process takes a core (measured here: a 2-thread step 66 ms instead of 5 ms), and threads
