@@ -54,112 +54,112 @@ std::vector<double> uniform_series(const std::vector<double>& t, const std::vect
   return out;
 }
 
+// The harmonic of the reinsertion frequency that a peak at f (Hz) is (0: none).
+int reinsertion_harmonic(double f, double f_reins, double df) {
+  if (!std::isfinite(f_reins)) return 0;
+  const int h = static_cast<int>(std::lround(f / f_reins));
+  return h >= 1 && std::fabs(f - h * f_reins) <= std::max(2 * df, 0.03 * h * f_reins) ? h : 0;
+}
+
+// summary.txt's line for a series: its strongest peaks.
+std::string peak_line(const SeriesSpec& sp, const Spectrum& spec, bool resolvable, double f_reins) {
+  std::ostringstream line;
+  line << "    " << sp.name << ": ";
+  if (spec.peaks.empty())
+    line << "no significant peak";
+  else {
+    for (std::size_t q = 0; q < spec.peaks.size() && q < 4; ++q)
+      line << (q ? ", " : "") << fmt(spec.peaks[q].frequency_hz, 3) << " Hz (x"
+           << fmt(spec.peaks[q].ratio, 3) << ", ampl " << fmt(spec.peaks[q].amplitude, 3) << " "
+           << sp.units << ")";
+    if (spec.peaks.size() > 4) line << ", ... (" << spec.peaks.size() << " peaks)";
+  }
+  if (!resolvable && std::isfinite(f_reins))
+    line << "  [Nyquist " << fmt(spec.nyquist, 3) << " Hz: reinsertion frequency not resolvable]";
+  return line.str();
+}
+
+// One series: its spectrum (spectrum_NAME.csv), its peaks, the reinsertion harmonics among them
+// and the other periodicities, added to r.
+void series_periodicity(const SeriesSpec& sp, double f_reins, const SpectrumOptions& so,
+                        const std::string& out_dir, Periodicity& r) {
+  double dt = 0;
+  bool resampled = false;
+  const std::vector<double> x = uniform_series(sp.t, sp.x, dt, resampled);
+  const Spectrum spec = power_spectrum(x, dt, so);
+  json sj;
+  sj["description"] = sp.description;
+  sj["units"] = sp.units;
+  sj["samples"] = spec.n;
+  if (!spec.message.empty()) {
+    sj["message"] = spec.message;
+    r.spectra[sp.name] = sj;
+    r.forcing_series.push_back({{"series", sp.name},
+                                {"resolvable", false},
+                                {"detected", false},
+                                {"harmonics_detected", json::array()},
+                                {"message", spec.message}});
+    r.peak_lines.push_back("    " + sp.name + ": " + spec.message);
+    return;
+  }
+  if (resampled) r.warnings.push_back(sp.name + ": irregular or missing samples were interpolated");
+  const std::string csv = "spectrum_" + sp.name + ".csv";
+  CsvWriter w((std::filesystem::path(out_dir) / csv).string(),
+              {"frequency_hz", "psd", "background", "threshold"});
+  for (std::size_t k = 0; k < spec.frequency.size(); ++k)
+    w.row({spec.frequency[k], spec.psd[k], spec.background[k], spec.threshold[k]});
+  w.commit();
+  sj["csv"] = csv;
+  sj["dt_s"] = spec.dt;
+  sj["resolution_hz"] = spec.df;
+  sj["nyquist_hz"] = spec.nyquist;
+  sj["tested_bins"] = spec.tested_bins;
+  sj["threshold_ratio"] = spec.threshold_ratio;
+  json peaks = json::array();
+  const bool resolvable = std::isfinite(f_reins) && f_reins < spec.nyquist - spec.df;
+  r.forcing_resolvable = r.forcing_resolvable || resolvable;
+  std::vector<int> harmonics;
+  for (const SpectralPeak& pk : spec.peaks) {
+    json pj;
+    pj["frequency_hz"] = pk.frequency_hz;
+    pj["psd"] = pk.psd;
+    pj["background"] = pk.background;
+    pj["ratio"] = pk.ratio;
+    pj["amplitude"] = pk.amplitude;
+    pj["false_alarm_probability"] = pk.false_alarm_probability;
+    const int harmonic = reinsertion_harmonic(pk.frequency_hz, f_reins, spec.df);
+    pj["reinsertion_harmonic"] = harmonic;
+    if (harmonic > 0) {
+      harmonics.push_back(harmonic);
+    } else {
+      json oj = pj;
+      oj["series"] = sp.name;
+      r.other.push_back(oj);
+    }
+    peaks.push_back(pj);
+  }
+  sj["peaks"] = peaks;
+  r.spectra[sp.name] = sj;
+  std::sort(harmonics.begin(), harmonics.end());
+  harmonics.erase(std::unique(harmonics.begin(), harmonics.end()), harmonics.end());
+  const bool det =
+      resolvable && std::find(harmonics.begin(), harmonics.end(), 1) != harmonics.end();
+  r.forcing_detected = r.forcing_detected || det;
+  json fj;
+  fj["series"] = sp.name;
+  fj["resolvable"] = resolvable;
+  fj["detected"] = det;
+  fj["harmonics_detected"] = harmonics;
+  r.forcing_series.push_back(fj);
+  r.peak_lines.push_back(peak_line(sp, spec, resolvable, f_reins));
+}
+
 }  // namespace
 
 Periodicity periodicity(const std::vector<SeriesSpec>& series, double f_reins,
                         const SpectrumOptions& so, const std::string& out_dir) {
   Periodicity r;
-  json& spectra_j = r.spectra;
-  json& forcing_series = r.forcing_series;
-  json& other = r.other;
-  bool& forcing_detected = r.forcing_detected;
-  bool& forcing_resolvable = r.forcing_resolvable;
-  std::vector<std::string>& peak_lines = r.peak_lines;
-  std::vector<std::string>& warnings = r.warnings;
-  auto P = [&](const std::string& name) {
-    return (std::filesystem::path(out_dir) / name).string();
-  };
-  for (const SeriesSpec& sp : series) {
-    double dt = 0;
-    bool resampled = false;
-    const std::vector<double> x = uniform_series(sp.t, sp.x, dt, resampled);
-    const Spectrum spec = power_spectrum(x, dt, so);
-    json sj;
-    sj["description"] = sp.description;
-    sj["units"] = sp.units;
-    sj["samples"] = spec.n;
-    if (!spec.message.empty()) {
-      sj["message"] = spec.message;
-      spectra_j[sp.name] = sj;
-      forcing_series.push_back({{"series", sp.name},
-                                {"resolvable", false},
-                                {"detected", false},
-                                {"harmonics_detected", json::array()},
-                                {"message", spec.message}});
-      peak_lines.push_back("    " + sp.name + ": " + spec.message);
-      continue;
-    }
-    if (resampled) warnings.push_back(sp.name + ": irregular or missing samples were interpolated");
-    const std::string csv = "spectrum_" + sp.name + ".csv";
-    {
-      CsvWriter w(P(csv), {"frequency_hz", "psd", "background", "threshold"});
-      for (std::size_t k = 0; k < spec.frequency.size(); ++k)
-        w.row({spec.frequency[k], spec.psd[k], spec.background[k], spec.threshold[k]});
-      w.commit();
-    }
-    sj["csv"] = csv;
-    sj["dt_s"] = spec.dt;
-    sj["resolution_hz"] = spec.df;
-    sj["nyquist_hz"] = spec.nyquist;
-    sj["tested_bins"] = spec.tested_bins;
-    sj["threshold_ratio"] = spec.threshold_ratio;
-    json peaks = json::array();
-    const bool resolvable = std::isfinite(f_reins) && f_reins < spec.nyquist - spec.df;
-    forcing_resolvable = forcing_resolvable || resolvable;
-    std::vector<int> harmonics;
-    for (const SpectralPeak& pk : spec.peaks) {
-      json pj;
-      pj["frequency_hz"] = pk.frequency_hz;
-      pj["psd"] = pk.psd;
-      pj["background"] = pk.background;
-      pj["ratio"] = pk.ratio;
-      pj["amplitude"] = pk.amplitude;
-      pj["false_alarm_probability"] = pk.false_alarm_probability;
-      int harmonic = 0;
-      if (std::isfinite(f_reins)) {
-        const int h = static_cast<int>(std::lround(pk.frequency_hz / f_reins));
-        if (h >= 1 &&
-            std::fabs(pk.frequency_hz - h * f_reins) <= std::max(2 * spec.df, 0.03 * h * f_reins))
-          harmonic = h;
-      }
-      pj["reinsertion_harmonic"] = harmonic;
-      if (harmonic > 0) {
-        harmonics.push_back(harmonic);
-      } else {
-        json oj = pj;
-        oj["series"] = sp.name;
-        other.push_back(oj);
-      }
-      peaks.push_back(pj);
-    }
-    sj["peaks"] = peaks;
-    spectra_j[sp.name] = sj;
-    std::sort(harmonics.begin(), harmonics.end());
-    harmonics.erase(std::unique(harmonics.begin(), harmonics.end()), harmonics.end());
-    const bool det =
-        resolvable && std::find(harmonics.begin(), harmonics.end(), 1) != harmonics.end();
-    forcing_detected = forcing_detected || det;
-    json fj;
-    fj["series"] = sp.name;
-    fj["resolvable"] = resolvable;
-    fj["detected"] = det;
-    fj["harmonics_detected"] = harmonics;
-    forcing_series.push_back(fj);
-    std::ostringstream line;
-    line << "    " << sp.name << ": ";
-    if (spec.peaks.empty())
-      line << "no significant peak";
-    else {
-      for (std::size_t q = 0; q < spec.peaks.size() && q < 4; ++q)
-        line << (q ? ", " : "") << fmt(spec.peaks[q].frequency_hz, 3) << " Hz (x"
-             << fmt(spec.peaks[q].ratio, 3) << ", ampl " << fmt(spec.peaks[q].amplitude, 3) << " "
-             << sp.units << ")";
-      if (spec.peaks.size() > 4) line << ", ... (" << spec.peaks.size() << " peaks)";
-    }
-    if (!resolvable && std::isfinite(f_reins))
-      line << "  [Nyquist " << fmt(spec.nyquist, 3) << " Hz: reinsertion frequency not resolvable]";
-    peak_lines.push_back(line.str());
-  }
+  for (const SeriesSpec& sp : series) series_periodicity(sp, f_reins, so, out_dir, r);
   return r;
 }
 

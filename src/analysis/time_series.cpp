@@ -21,95 +21,112 @@ std::vector<std::size_t> id_order(const Snapshot& s) {
   return o;
 }
 
-}  // namespace
+// The grains' mean volume (the caller multiplies by the density) and mean diameter.
+void grain_totals(const Snapshot& s, Pass1& p) {
+  double m = 0, dsum = 0;
+  for (double r : s.radius) {
+    m += 4.0 / 3.0 * std::numbers::pi * r * r * r;
+    dsum += 2 * r;
+  }
+  p.grains_first = s.size();
+  if (s.size() > 0) {
+    p.grain_mass = m / double(s.size());
+    p.mean_diameter = dsum / double(s.size());
+  }
+}
 
-Pass1 first_pass(const SnapshotSource& source, std::size_t S, const Regions& R) {
-  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
-  Pass1 p;
-  std::vector<std::uint32_t> prev_id;
-  std::vector<double> prev_z;
-  const double jump = 5 * R.d;  // upward jump that marks a reinsertion
-  source(0, S, [&](std::size_t k, const Snapshot& s) {
-    if (k == 0) {
-      double m = 0, dsum = 0;
-      for (double r : s.radius) {
-        m += 4.0 / 3.0 * std::numbers::pi * r * r * r;
-        dsum += 2 * r;
-      }
-      p.grains_first = s.size();
-      if (s.size() > 0) {
-        p.grain_mass = m / double(s.size());  // volume; times density by the caller
-        p.mean_diameter = dsum / double(s.size());
-      }
+// A snapshot's grains above the orifice plane: grains, mean and orifice-region speed, the free
+// surface at the centre and the wall, the top of the pile, the coarse profiles.
+void snapshot_series(const Snapshot& s, const Regions& R, Pass1& p) {
+  double sum = 0, n = 0, osum = 0, on = 0;
+  std::vector<double> rc, rw, rall;
+  std::vector<std::array<double, 4>> cbins;
+  for (std::size_t i = 0; i < s.size(); ++i) {
+    const Vec3 x = s.position[i];
+    if (x.z < R.z_o) continue;
+    const Spherical sp = to_spherical(x);
+    const double v = norm(s.velocity[i]);
+    sum += v;
+    n += 1;
+    if (x.z <= R.z_o + R.orifice_h) {
+      osum += v;
+      on += 1;
     }
-    double sum = 0, n = 0, osum = 0, on = 0;
-    std::vector<double> rc, rw, rall;
-    std::vector<std::array<double, 4>> cbins;
-    for (std::size_t i = 0; i < s.size(); ++i) {
-      const Vec3 x = s.position[i];
-      if (x.z < R.z_o) continue;
-      const Spherical sp = to_spherical(x);
-      const double v = norm(s.velocity[i]);
-      sum += v;
-      n += 1;
-      if (x.z <= R.z_o + R.orifice_h) {
-        osum += v;
-        on += 1;
-      }
-      const bool in_c = axis_distance(x) <= R.center_w;
-      const bool in_w = wall_distance(sp, R.phi_w) <= R.wall_w;
-      if (in_c) rc.push_back(sp.rho);
-      if (in_w) rw.push_back(sp.rho);
-      if (in_c || in_w) {
-        const std::size_t b = static_cast<std::size_t>(std::max(0.0, (sp.rho - R.z_o) / R.d));
-        if (b < 10000) {
-          if (b >= cbins.size()) cbins.resize(b + 1, {0, 0, 0, 0});
-          if (in_c) {
-            cbins[b][0] += v;
-            cbins[b][1] += 1;
-          }
-          if (in_w) {
-            cbins[b][2] += v;
-            cbins[b][3] += 1;
-          }
+    const bool in_c = axis_distance(x) <= R.center_w;
+    const bool in_w = wall_distance(sp, R.phi_w) <= R.wall_w;
+    if (in_c) rc.push_back(sp.rho);
+    if (in_w) rw.push_back(sp.rho);
+    if (in_c || in_w) {
+      const std::size_t b = static_cast<std::size_t>(std::max(0.0, (sp.rho - R.z_o) / R.d));
+      if (b < 10000) {
+        if (b >= cbins.size()) cbins.resize(b + 1, {0, 0, 0, 0});
+        if (in_c) {
+          cbins[b][0] += v;
+          cbins[b][1] += 1;
+        }
+        if (in_w) {
+          cbins[b][2] += v;
+          cbins[b][3] += 1;
         }
       }
-      rall.push_back(sp.rho);
     }
-    p.t.push_back(s.time);
-    p.n_hopper.push_back(n);
-    p.speed.push_back(n > 0 ? sum / n : kNaN);
-    p.orifice_speed.push_back(on > 0 ? osum / on : kNaN);
-    p.surf_c.push_back(quantile(rc, 0.95));
-    p.surf_w.push_back(quantile(rw, 0.95));
-    p.rho_top.push_back(quantile(rall, 0.995));
-    p.coarse.push_back(std::move(cbins));
-    // Grains crossing the orifice plane downwards since the previous snapshot (or crossing and
-    // reinserted in between: seen as a jump upwards from inside the hopper).
+    rall.push_back(sp.rho);
+  }
+  p.t.push_back(s.time);
+  p.n_hopper.push_back(n);
+  p.speed.push_back(n > 0 ? sum / n : kNaN);
+  p.orifice_speed.push_back(on > 0 ? osum / on : kNaN);
+  p.surf_c.push_back(quantile(rc, 0.95));
+  p.surf_w.push_back(quantile(rw, 0.95));
+  p.rho_top.push_back(quantile(rall, 0.995));
+  p.coarse.push_back(std::move(cbins));
+}
+
+// Grains crossing the orifice plane downwards since the previous snapshot (or crossing and
+// reinserted in between: seen as a jump upwards of more than 5 d from inside the hopper).
+class OrificeCrossings {
+ public:
+  // NaN for the first snapshot.
+  double count(const Snapshot& s, const Regions& R) {
     const auto order = id_order(s);
-    if (k == 0) {
-      p.flux_count.push_back(kNaN);
-      p.flux_dt.push_back(kNaN);
-    } else {
-      double c = 0;
+    double c = first_ ? kNaN : 0;
+    if (!first_) {
       std::size_t a = 0;
       for (std::size_t idx : order) {
         const std::uint32_t id = s.id[idx];
-        while (a < prev_id.size() && prev_id[a] < id) ++a;
-        if (a == prev_id.size()) break;
-        if (prev_id[a] != id) continue;
-        const double z0 = prev_z[a], z1 = s.position[idx].z;
-        if (z0 >= R.z_o && (z1 < R.z_o || z1 > z0 + jump)) c += 1;
+        while (a < prev_id_.size() && prev_id_[a] < id) ++a;
+        if (a == prev_id_.size()) break;
+        if (prev_id_[a] != id) continue;
+        const double z0 = prev_z_[a], z1 = s.position[idx].z;
+        if (z0 >= R.z_o && (z1 < R.z_o || z1 > z0 + 5 * R.d)) c += 1;
       }
-      p.flux_count.push_back(c);
-      p.flux_dt.push_back(s.time - p.t[k - 1]);
     }
-    prev_id.resize(order.size());
-    prev_z.resize(order.size());
+    first_ = false;
+    prev_id_.resize(order.size());
+    prev_z_.resize(order.size());
     for (std::size_t j = 0; j < order.size(); ++j) {
-      prev_id[j] = s.id[order[j]];
-      prev_z[j] = s.position[order[j]].z;
+      prev_id_[j] = s.id[order[j]];
+      prev_z_[j] = s.position[order[j]].z;
     }
+    return c;
+  }
+
+ private:
+  bool first_ = true;
+  std::vector<std::uint32_t> prev_id_;
+  std::vector<double> prev_z_;
+};
+
+}  // namespace
+
+Pass1 first_pass(const SnapshotSource& source, std::size_t S, const Regions& R) {
+  Pass1 p;
+  OrificeCrossings crossings;
+  source(0, S, [&](std::size_t k, const Snapshot& s) {
+    if (k == 0) grain_totals(s, p);
+    snapshot_series(s, R, p);
+    p.flux_count.push_back(crossings.count(s, R));
+    p.flux_dt.push_back(k == 0 ? kNaN : s.time - p.t[k - 1]);
   });
   return p;
 }
