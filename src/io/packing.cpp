@@ -243,9 +243,72 @@ void read_hdf5(Reader& rd, const std::string& path) {
 
 // --- hopperflow CSV export -------------------------------------------------------------------
 
+constexpr const char* kCsvCols[] = {"t",  "id", "x",  "y",  "z",  "vx",
+                                    "vy", "vz", "wx", "wy", "wz", "r"};
+
+// The comma-separated fields of a line, trimmed.
+void split_fields(std::string_view l, std::vector<std::string_view>& f) {
+  f.clear();
+  std::size_t a = 0;
+  while (true) {
+    const std::size_t b = l.find(',', a);
+    f.push_back(trim(l.substr(a, b == std::string_view::npos ? l.npos : b - a)));
+    if (b == std::string_view::npos) break;
+    a = b + 1;
+  }
+}
+
+// The header: where each of kCsvCols is (col), and how many columns there are.
+std::size_t csv_header(Reader& rd, const std::string& where, std::string_view l, int (&col)[12]) {
+  if (trim(l).empty()) rd.fail(where, "empty: the first line must be the CSV header");
+  std::vector<std::string_view> names;
+  split_fields(l, names);
+  for (int c = 0; c < 12; ++c) {
+    const auto it = std::find(names.begin(), names.end(), kCsvCols[c]);
+    if (it == names.end())
+      rd.fail(where, "the header lacks column '" + std::string(kCsvCols[c]) +
+                         "' (hopperflow export writes t,id,x,y,z,vx,vy,vz,wx,wy,wz,r)");
+    if (std::find(it + 1, names.end(), kCsvCols[c]) != names.end())
+      rd.fail(where, "the header names column '" + std::string(kCsvCols[c]) + "' twice");
+    col[c] = static_cast<int>(it - names.begin());
+  }
+  return names.size();
+}
+
+// A data row's twelve values (v[1] unused: the id is returned in id).
+void csv_row(Reader& rd, const std::string& where, const std::vector<std::string_view>& f,
+             const int (&col)[12], double (&v)[12], std::uint64_t& id) {
+  for (int c = 0; c < 12; ++c) {
+    const std::string_view s = f[col[c]];
+    const bool ok = c == 1 ? parse_number(s, id) : parse_number(s, v[c]);
+    if (!ok)
+      rd.fail(
+          where + ", column " + kCsvCols[c],
+          "'" + std::string(s) + "' is not " + (c == 1 ? "a non-negative integer" : "a number"));
+    if (c != 1 && !std::isfinite(v[c]))
+      rd.fail(where + ", column " + kCsvCols[c], "'" + std::string(s) + "' is not finite");
+  }
+  if (id >= kWallKeyBase)
+    rd.fail(where + ", column id", "id " + std::to_string(id) +
+                                       " is too large: grain ids must be below 4294901760 "
+                                       "(2^32 - 65536; wall keys live above)");
+  if (!(v[11] > 0)) rd.fail(where + ", column r", "radius " + num(v[11]) + " m must be > 0");
+}
+
+// "t1, t2, ..." (at most the first and last six).
+std::string time_list(const std::set<double>& times) {
+  std::string list;
+  std::size_t k = 0;
+  for (double t : times) {
+    if (times.size() > 12 && k == 6) list += ", ...";
+    if (times.size() <= 12 || k < 6 || k + 6 >= times.size())
+      list += (list.empty() ? "" : ", ") + num(t);
+    ++k;
+  }
+  return list;
+}
+
 void read_csv(Reader& rd, const std::string& text, const std::optional<double>& want) {
-  static const char* const kCols[] = {"t",  "id", "x",  "y",  "z",  "vx",
-                                      "vy", "vz", "wx", "wy", "wz", "r"};
   int col[12];
   std::size_t ncols = 0;
   bool header = false, any = false;
@@ -255,57 +318,18 @@ void read_csv(Reader& rd, const std::string& text, const std::optional<double>& 
   for_each_line(text, [&](std::size_t ln, std::string_view l) {
     const std::string where = "line " + std::to_string(ln);
     if (!header) {
-      if (trim(l).empty()) rd.fail(where, "empty: the first line must be the CSV header");
-      std::vector<std::string> names;
-      std::size_t a = 0;
-      while (true) {
-        const std::size_t b = l.find(',', a);
-        names.emplace_back(trim(l.substr(a, b == std::string_view::npos ? l.npos : b - a)));
-        if (b == std::string_view::npos) break;
-        a = b + 1;
-      }
-      for (int c = 0; c < 12; ++c) {
-        const auto it = std::find(names.begin(), names.end(), kCols[c]);
-        if (it == names.end())
-          rd.fail(where, "the header lacks column '" + std::string(kCols[c]) +
-                             "' (hopperflow export writes t,id,x,y,z,vx,vy,vz,wx,wy,wz,r)");
-        if (std::find(it + 1, names.end(), kCols[c]) != names.end())
-          rd.fail(where, "the header names column '" + std::string(kCols[c]) + "' twice");
-        col[c] = static_cast<int>(it - names.begin());
-      }
-      ncols = names.size();
+      ncols = csv_header(rd, where, l, col);
       header = true;
       return true;
     }
     if (trim(l).empty()) return true;
-    f.clear();
-    std::size_t a = 0;
-    while (true) {
-      const std::size_t b = l.find(',', a);
-      f.push_back(trim(l.substr(a, b == std::string_view::npos ? l.npos : b - a)));
-      if (b == std::string_view::npos) break;
-      a = b + 1;
-    }
+    split_fields(l, f);
     if (f.size() != ncols)
       rd.fail(where,
               std::to_string(f.size()) + " fields, but the header has " + std::to_string(ncols));
     double v[12];
     std::uint64_t id = 0;
-    for (int c = 0; c < 12; ++c) {
-      const std::string_view s = f[col[c]];
-      const bool ok = c == 1 ? parse_number(s, id) : parse_number(s, v[c]);
-      if (!ok)
-        rd.fail(
-            where + ", column " + kCols[c],
-            "'" + std::string(s) + "' is not " + (c == 1 ? "a non-negative integer" : "a number"));
-      if (c != 1 && !std::isfinite(v[c]))
-        rd.fail(where + ", column " + kCols[c], "'" + std::string(s) + "' is not finite");
-    }
-    if (id >= kWallKeyBase)
-      rd.fail(where + ", column id", "id " + std::to_string(id) +
-                                         " is too large: grain ids must be below 4294901760 "
-                                         "(2^32 - 65536; wall keys live above)");
-    if (!(v[11] > 0)) rd.fail(where + ", column r", "radius " + num(v[11]) + " m must be > 0");
+    csv_row(rd, where, f, col, v, id);
     any = true;
     const double t = v[0];
     times.insert(t);
@@ -324,17 +348,9 @@ void read_csv(Reader& rd, const std::string& text, const std::optional<double>& 
   });
   if (!header) rd.fail("", "empty file: expected the header t,id,x,y,z,vx,vy,vz,wx,wy,wz,r");
   if (!any) rd.fail("", "no data rows after the header");
-  if (want && rd.g.size() == 0) {
-    std::string list;
-    std::size_t k = 0;
-    for (double t : times) {
-      if (times.size() > 12 && k == 6) list += ", ...";
-      if (times.size() <= 12 || k < 6 || k + 6 >= times.size())
-        list += (list.empty() ? "" : ", ") + num(t);
-      ++k;
-    }
-    rd.fail("", "no rows at t = " + num(*want) + " s (packing.time); the file holds t = " + list);
-  }
+  if (want && rd.g.size() == 0)
+    rd.fail("", "no rows at t = " + num(*want) +
+                    " s (packing.time); the file holds t = " + time_list(times));
   auto where = [&](std::size_t k, const std::string&) {
     return "line " + std::to_string(rd.g.where[k]);
   };
@@ -352,180 +368,212 @@ bool known_section(const std::string& name) {
   return name.size() > 7 && name.compare(name.size() - 7, 7, " Coeffs") == 0;
 }
 
-void read_lammps(Reader& rd, const std::string& text, double density) {
-  enum Section { kHeader, kAtoms, kVelocities, kOther } sec = kHeader;
-  std::optional<std::uint64_t> natoms;
-  std::size_t natoms_line = 0, atoms_line = 0, vel_line = 0;
+// A LAMMPS data file, line by line: the title, the header, the sections' keywords, the Atoms and
+// Velocities rows; finish() checks the counts and gives each grain its velocities.
+class LammpsReader {
+ public:
+  LammpsReader(Reader& rd, double density) : rd_(rd), density_(density) {}
+
+  void line(std::size_t ln, std::string_view l) {
+    const std::string where = "line " + std::to_string(ln);
+    if (ln == 1) return title(where, l);
+    const std::size_t hash = l.find('#');
+    const std::string_view body = l.substr(0, hash);
+    const std::string_view comment = hash == l.npos ? std::string_view{} : trim(l.substr(hash + 1));
+    tok_.clear();
+    for (std::size_t a = 0; a < body.size();) {
+      while (a < body.size() && is_space(body[a])) ++a;
+      std::size_t b = a;
+      while (b < body.size() && !is_space(body[b])) ++b;
+      if (b > a) tok_.push_back(body.substr(a, b - a));
+      a = b;
+    }
+    if (tok_.empty()) return;
+    const char c0 = tok_[0][0];
+    if ((c0 >= 'A' && c0 <= 'Z') || (c0 >= 'a' && c0 <= 'z'))
+      return keyword(where, ln, l, body, comment);
+    switch (sec_) {
+      case kHeader:
+        return header_row(where, ln);
+      case kOther:
+        return;
+      case kAtoms:
+        return atoms_row(where, ln);
+      case kVelocities:
+        return velocities_row(where, ln);
+    }
+  }
+
+  void finish() {
+    if (!atoms_line_) rd_.fail("", "no Atoms section");
+    if (!natoms_) rd_.fail("header", "no 'N atoms' line before the first section");
+    if (rd_.g.size() != *natoms_)
+      rd_.fail("Atoms section (line " + std::to_string(atoms_line_) + ")",
+               std::to_string(rd_.g.size()) + " rows, but the header says " +
+                   std::to_string(*natoms_) + " atoms (line " + std::to_string(natoms_line_) + ")");
+    auto where = [&](std::size_t k, const std::string&) {
+      return "line " + std::to_string(rd_.g.where[k]);
+    };
+    rd_.check_values(where);
+    rd_.sort_by_id(where);
+    if (vel_line_ && vels_.size() != rd_.g.size())
+      rd_.fail("Velocities section (line " + std::to_string(vel_line_) + ")",
+               std::to_string(vels_.size()) + " rows for " + std::to_string(rd_.g.size()) +
+                   " atoms: LAMMPS data files have one row per atom");
+    std::vector<std::size_t> vel_from(rd_.g.size(), 0);  // line of each grain's Velocities row
+    for (const Vel& v : vels_) {
+      const auto it = std::lower_bound(rd_.g.id.begin(), rd_.g.id.end(), v.id);
+      if (it == rd_.g.id.end() || *it != v.id)
+        rd_.fail("line " + std::to_string(v.line),
+                 "Velocities for atom " + std::to_string(v.id) + ", which the Atoms section lacks");
+      const std::size_t k = it - rd_.g.id.begin();
+      if (vel_from[k])
+        rd_.fail("line " + std::to_string(v.line),
+                 "a second Velocities row for atom " + std::to_string(v.id) +
+                     " (the first at line " + std::to_string(vel_from[k]) + ")");
+      vel_from[k] = v.line;
+      rd_.g.vel[k] = v.v;
+      rd_.g.omega[k] = v.w;
+    }
+  }
+
+ private:
+  enum Section { kHeader, kAtoms, kVelocities, kOther };
   struct Vel {
     std::uint64_t id;
     Vec3 v, w;
     std::size_t line;
   };
-  std::vector<Vel> vels;
-  std::vector<std::string_view> tok;
+
+  // The title; write_data puts "units = si" there (since 2020).
+  void title(const std::string& where, std::string_view l) {
+    const std::size_t u = l.find("units = ");
+    if (u == std::string_view::npos) return;
+    std::string_view units = l.substr(u + 8);
+    units = units.substr(0, std::min(units.find_first_of(" ,\t"), units.size()));
+    if (units != "si")
+      rd_.fail(where, "the file says units = " + std::string(units) +
+                          "; hopperflow reads LAMMPS units si (m, kg/m^3, m/s, rad/s)");
+  }
+
+  void keyword(const std::string& where, std::size_t ln, std::string_view l, std::string_view body,
+               std::string_view comment) {
+    const std::string name(trim(body));
+    if (name == "Atoms") {
+      if (atoms_line_)
+        rd_.fail(where,
+                 "a second Atoms section (the first at line " + std::to_string(atoms_line_) + ")");
+      if (!comment.empty() && comment != "sphere")
+        rd_.fail(where, "Atoms section of atom_style '" + std::string(comment) +
+                            "'; hopperflow reads atom_style sphere (columns: id type diameter "
+                            "density x y z, optionally ix iy iz)");
+      atoms_line_ = ln;
+      sec_ = kAtoms;
+    } else if (name == "Velocities") {
+      if (vel_line_)
+        rd_.fail(where, "a second Velocities section (the first at line " +
+                            std::to_string(vel_line_) + ")");
+      vel_line_ = ln;
+      sec_ = kVelocities;
+    } else if (known_section(name)) {
+      sec_ = kOther;  // Masses, Pair Coeffs, ...: nothing hopperflow needs
+    } else {
+      rd_.fail(where, "'" + std::string(trim(l)) +
+                          "' is neither a data row (those begin with a number) nor a LAMMPS "
+                          "section keyword");
+    }
+  }
+
+  void header_row(const std::string& where, std::size_t ln) {
+    if (tok_.size() != 2 || tok_[1] != "atoms") return;
+    std::uint64_t n = 0;
+    if (!parse_number(tok_[0], n))
+      rd_.fail(where, "'" + std::string(tok_[0]) + "' is not a number of atoms");
+    natoms_ = n;
+    natoms_line_ = ln;
+  }
+
+  void atoms_row(const std::string& where, std::size_t ln) {
+    if (tok_.size() != 7 && tok_.size() != 10)
+      rd_.fail(where, "an Atoms row of " + std::to_string(tok_.size()) +
+                          " columns; atom_style sphere has 7 (id type diameter density x y "
+                          "z) or 10 (with image flags ix iy iz)");
+    static const char* const kNames[] = {"id", "type", "diameter", "density", "x",
+                                         "y",  "z",    "ix",       "iy",      "iz"};
+    std::uint64_t id = 0;
+    std::int64_t type = 0, image = 0;
+    double d[7] = {};
+    for (std::size_t c = 0; c < tok_.size(); ++c) {
+      bool ok;
+      if (c == 0)
+        ok = parse_number(tok_[c], id);
+      else if (c == 1)
+        ok = parse_number(tok_[c], type) && type >= 1;
+      else if (c >= 7)
+        ok = parse_number(tok_[c], image);
+      else
+        ok = parse_number(tok_[c], d[c]);
+      if (!ok)
+        rd_.fail(where + ", column " + std::to_string(c + 1) + " (" + kNames[c] + ")",
+                 "'" + std::string(tok_[c]) + "' is not " +
+                     (c == 0   ? "a non-negative integer atom id"
+                      : c == 1 ? "a positive integer atom type"
+                      : c >= 7 ? "an integer image flag"
+                               : "a number"));
+      if (c >= 2 && c < 7 && !std::isfinite(d[c]))
+        rd_.fail(where + ", column " + std::to_string(c + 1) + " (" + kNames[c] + ")",
+                 "'" + std::string(tok_[c]) + "' is not finite");
+    }
+    const std::string atom = "atom " + std::to_string(id);
+    if (id >= kWallKeyBase)
+      rd_.fail(where, atom +
+                          ": the id is too large: grain ids must be below 4294901760 "
+                          "(2^32 - 65536; wall keys live above)");
+    if (!(d[2] > 0)) rd_.fail(where, atom + ": diameter " + num(d[2]) + " m must be > 0");
+    if (!(std::abs(d[3] - density_) <= 1e-6 * density_))
+      rd_.fail(where, atom + ": density " + num(d[3]) +
+                          " kg/m^3 differs from the density of the packing's material (" +
+                          num(density_) + " kg/m^3) by more than 1e-6 relative");
+    rd_.add(static_cast<std::uint32_t>(id), {d[4], d[5], d[6]}, {}, {}, 0.5 * d[2], ln);
+  }
+
+  void velocities_row(const std::string& where, std::size_t ln) {
+    if (tok_.size() != 7)
+      rd_.fail(where, "a Velocities row of " + std::to_string(tok_.size()) +
+                          " columns; atom_style sphere has 7 (id vx vy vz wx wy wz)");
+    static const char* const kNames[] = {"id", "vx", "vy", "vz", "wx", "wy", "wz"};
+    Vel v{0, {}, {}, ln};
+    double d[7] = {};
+    for (std::size_t c = 0; c < 7; ++c) {
+      const bool ok = c == 0 ? parse_number(tok_[c], v.id) : parse_number(tok_[c], d[c]);
+      if (!ok || (c > 0 && !std::isfinite(d[c])))
+        rd_.fail(where + ", column " + std::to_string(c + 1) + " (" + kNames[c] + ")",
+                 "'" + std::string(tok_[c]) + "' is not " +
+                     (c == 0 ? "a non-negative integer atom id"
+                      : ok   ? "finite"
+                             : "a number"));
+    }
+    v.v = {d[1], d[2], d[3]};
+    v.w = {d[4], d[5], d[6]};
+    vels_.push_back(v);
+  }
+
+  Reader& rd_;
+  double density_;
+  Section sec_ = kHeader;
+  std::optional<std::uint64_t> natoms_;
+  std::size_t natoms_line_ = 0, atoms_line_ = 0, vel_line_ = 0;
+  std::vector<Vel> vels_;
+  std::vector<std::string_view> tok_;
+};
+
+void read_lammps(Reader& rd, const std::string& text, double density) {
+  LammpsReader lr(rd, density);
   for_each_line(text, [&](std::size_t ln, std::string_view l) {
-    const std::string where = "line " + std::to_string(ln);
-    if (ln == 1) {  // the title; write_data puts "units = si" there (since 2020)
-      const std::size_t u = l.find("units = ");
-      if (u != std::string_view::npos) {
-        std::string_view units = l.substr(u + 8);
-        units = units.substr(0, std::min(units.find_first_of(" ,\t"), units.size()));
-        if (units != "si")
-          rd.fail(where, "the file says units = " + std::string(units) +
-                             "; hopperflow reads LAMMPS units si (m, kg/m^3, m/s, rad/s)");
-      }
-      return true;
-    }
-    const std::size_t hash = l.find('#');
-    const std::string_view body = l.substr(0, hash);
-    const std::string_view comment = hash == l.npos ? std::string_view{} : trim(l.substr(hash + 1));
-    tok.clear();
-    for (std::size_t a = 0; a < body.size();) {
-      while (a < body.size() && is_space(body[a])) ++a;
-      std::size_t b = a;
-      while (b < body.size() && !is_space(body[b])) ++b;
-      if (b > a) tok.push_back(body.substr(a, b - a));
-      a = b;
-    }
-    if (tok.empty()) return true;
-    const char c0 = tok[0][0];
-    if ((c0 >= 'A' && c0 <= 'Z') || (c0 >= 'a' && c0 <= 'z')) {  // a section keyword
-      const std::string name(trim(body));
-      if (name == "Atoms") {
-        if (atoms_line)
-          rd.fail(where,
-                  "a second Atoms section (the first at line " + std::to_string(atoms_line) + ")");
-        if (!comment.empty() && comment != "sphere")
-          rd.fail(where, "Atoms section of atom_style '" + std::string(comment) +
-                             "'; hopperflow reads atom_style sphere (columns: id type diameter "
-                             "density x y z, optionally ix iy iz)");
-        atoms_line = ln;
-        sec = kAtoms;
-      } else if (name == "Velocities") {
-        if (vel_line)
-          rd.fail(where, "a second Velocities section (the first at line " +
-                             std::to_string(vel_line) + ")");
-        vel_line = ln;
-        sec = kVelocities;
-      } else if (known_section(name)) {
-        sec = kOther;  // Masses, Pair Coeffs, ...: nothing hopperflow needs
-      } else {
-        rd.fail(where, "'" + std::string(trim(l)) +
-                           "' is neither a data row (those begin with a number) nor a LAMMPS "
-                           "section keyword");
-      }
-      return true;
-    }
-    switch (sec) {
-      case kHeader:
-        if (tok.size() == 2 && tok[1] == "atoms") {
-          std::uint64_t n = 0;
-          if (!parse_number(tok[0], n))
-            rd.fail(where, "'" + std::string(tok[0]) + "' is not a number of atoms");
-          natoms = n;
-          natoms_line = ln;
-        }
-        return true;
-      case kOther:
-        return true;
-      case kAtoms: {
-        if (tok.size() != 7 && tok.size() != 10)
-          rd.fail(where, "an Atoms row of " + std::to_string(tok.size()) +
-                             " columns; atom_style sphere has 7 (id type diameter density x y "
-                             "z) or 10 (with image flags ix iy iz)");
-        static const char* const kNames[] = {"id", "type", "diameter", "density", "x",
-                                             "y",  "z",    "ix",       "iy",      "iz"};
-        std::uint64_t id = 0;
-        std::int64_t type = 0, image = 0;
-        double d[7] = {};
-        for (std::size_t c = 0; c < tok.size(); ++c) {
-          bool ok;
-          if (c == 0)
-            ok = parse_number(tok[c], id);
-          else if (c == 1)
-            ok = parse_number(tok[c], type) && type >= 1;
-          else if (c >= 7)
-            ok = parse_number(tok[c], image);
-          else
-            ok = parse_number(tok[c], d[c]);
-          if (!ok)
-            rd.fail(where + ", column " + std::to_string(c + 1) + " (" + kNames[c] + ")",
-                    "'" + std::string(tok[c]) + "' is not " +
-                        (c == 0   ? "a non-negative integer atom id"
-                         : c == 1 ? "a positive integer atom type"
-                         : c >= 7 ? "an integer image flag"
-                                  : "a number"));
-          if (c >= 2 && c < 7 && !std::isfinite(d[c]))
-            rd.fail(where + ", column " + std::to_string(c + 1) + " (" + kNames[c] + ")",
-                    "'" + std::string(tok[c]) + "' is not finite");
-        }
-        const std::string atom = "atom " + std::to_string(id);
-        if (id >= kWallKeyBase)
-          rd.fail(where, atom +
-                             ": the id is too large: grain ids must be below 4294901760 "
-                             "(2^32 - 65536; wall keys live above)");
-        if (!(d[2] > 0)) rd.fail(where, atom + ": diameter " + num(d[2]) + " m must be > 0");
-        if (!(std::abs(d[3] - density) <= 1e-6 * density))
-          rd.fail(where, atom + ": density " + num(d[3]) +
-                             " kg/m^3 differs from the density of the packing's material (" +
-                             num(density) + " kg/m^3) by more than 1e-6 relative");
-        rd.add(static_cast<std::uint32_t>(id), {d[4], d[5], d[6]}, {}, {}, 0.5 * d[2], ln);
-        return true;
-      }
-      case kVelocities: {
-        if (tok.size() != 7)
-          rd.fail(where, "a Velocities row of " + std::to_string(tok.size()) +
-                             " columns; atom_style sphere has 7 (id vx vy vz wx wy wz)");
-        static const char* const kNames[] = {"id", "vx", "vy", "vz", "wx", "wy", "wz"};
-        Vel v{0, {}, {}, ln};
-        double d[7] = {};
-        for (std::size_t c = 0; c < 7; ++c) {
-          const bool ok = c == 0 ? parse_number(tok[c], v.id) : parse_number(tok[c], d[c]);
-          if (!ok || (c > 0 && !std::isfinite(d[c])))
-            rd.fail(where + ", column " + std::to_string(c + 1) + " (" + kNames[c] + ")",
-                    "'" + std::string(tok[c]) + "' is not " +
-                        (c == 0 ? "a non-negative integer atom id"
-                         : ok   ? "finite"
-                                : "a number"));
-        }
-        v.v = {d[1], d[2], d[3]};
-        v.w = {d[4], d[5], d[6]};
-        vels.push_back(v);
-        return true;
-      }
-    }
+    lr.line(ln, l);
     return true;
   });
-  if (!atoms_line) rd.fail("", "no Atoms section");
-  if (!natoms) rd.fail("header", "no 'N atoms' line before the first section");
-  if (rd.g.size() != *natoms)
-    rd.fail("Atoms section (line " + std::to_string(atoms_line) + ")",
-            std::to_string(rd.g.size()) + " rows, but the header says " + std::to_string(*natoms) +
-                " atoms (line " + std::to_string(natoms_line) + ")");
-  auto where = [&](std::size_t k, const std::string&) {
-    return "line " + std::to_string(rd.g.where[k]);
-  };
-  rd.check_values(where);
-  rd.sort_by_id(where);
-  if (vel_line && vels.size() != rd.g.size())
-    rd.fail("Velocities section (line " + std::to_string(vel_line) + ")",
-            std::to_string(vels.size()) + " rows for " + std::to_string(rd.g.size()) +
-                " atoms: LAMMPS data files have one row per atom");
-  std::vector<std::size_t> vel_from(rd.g.size(), 0);  // line of each grain's Velocities row
-  for (const Vel& v : vels) {
-    const auto it = std::lower_bound(rd.g.id.begin(), rd.g.id.end(), v.id);
-    if (it == rd.g.id.end() || *it != v.id)
-      rd.fail("line " + std::to_string(v.line),
-              "Velocities for atom " + std::to_string(v.id) + ", which the Atoms section lacks");
-    const std::size_t k = it - rd.g.id.begin();
-    if (vel_from[k])
-      rd.fail("line " + std::to_string(v.line), "a second Velocities row for atom " +
-                                                    std::to_string(v.id) + " (the first at line " +
-                                                    std::to_string(vel_from[k]) + ")");
-    vel_from[k] = v.line;
-    rd.g.vel[k] = v.v;
-    rd.g.omega[k] = v.w;
-  }
+  lr.finish();
 }
 
 }  // namespace
