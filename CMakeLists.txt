@@ -84,6 +84,12 @@ if(HOPPERFLOW_BUILD_TESTS)
   # The engine tests alone (header-only kernels, no hf_core): the ThreadSanitizer stage.
   add_executable(hf_engine_tests EXCLUDE_FROM_ALL tests/test_engine.cpp)
   target_link_libraries(hf_engine_tests PRIVATE hf_kernels GTest::gtest_main)
+  # The I/O tests alone (run, resume, faults, packings, readers): the ASan+UBSan stage of CI
+  # (scripts/sanitize.sh asan-io), which builds only these and the program.
+  add_executable(hf_io_tests EXCLUDE_FROM_ALL tests/test_run.cpp tests/test_packing.cpp
+                                              tests/test_reader_regressions.cpp)
+  target_link_libraries(hf_io_tests PRIVATE hf_core GTest::gtest_main)
+  target_compile_definitions(hf_io_tests PRIVATE HOPPERFLOW_BINARY="$<TARGET_FILE:hopperflow>")
   add_executable(hf_tests ${HF_TEST_SOURCES})
   target_link_libraries(hf_tests PRIVATE hf_core GTest::gtest_main)
   target_compile_definitions(hf_tests PRIVATE HOPPERFLOW_BINARY="$<TARGET_FILE:hopperflow>")
@@ -146,6 +152,11 @@ if(HOPPERFLOW_BUILD_TESTS)
   find_program(HF_PYTHON3 python3 PATHS /usr/bin NO_DEFAULT_PATH)  # Debian's, with numpy
   find_program(HF_PYTHON3 python3)
   set(HF_PERFAB_TEST ${CMAKE_CURRENT_SOURCE_DIR}/tests/perfab)
+  # No function in src/ over 80 lines without a "long:" reason above it (ARCHITECTURE.md).
+  add_test(NAME longest_functions
+           COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/longest_functions.py -n 5
+                   --over 80
+           WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME perfab_stats COMMAND ${HF_PYTHON3} ${HF_PERFAB_TEST}/test_perfab_stats.py)
   set_tests_properties(perfab_stats PROPERTIES LABELS perfab TIMEOUT 120)
   if(HOPPERFLOW_BUILD_BENCH)

@@ -11,6 +11,7 @@
 // n = 2 for both profiles; I_LMF(rho) and I_MF from integrating g over the regions; the rate
 // from the volume flux times the number density.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -26,7 +27,9 @@
 #include "analysis/cli.hpp"
 #include "analysis/discharge.hpp"
 #include "analysis/fit.hpp"
+#include "analysis/mass_flow_index.hpp"
 #include "analysis/orifice_flux.hpp"
+#include "analysis/outputs.hpp"
 #include "analysis/periodicity.hpp"
 #include "analysis/profiles.hpp"
 #include "analysis/ranges.hpp"
@@ -717,6 +720,92 @@ TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
       }
     }
   }
+}
+
+// Stage 6b, the Mass Flow Index, on accumulators filled by hand: 20 units of 10 samples, the
+// wall's speed a fixed fraction f of the centre's (which fluctuates from unit to unit). I_MF is
+// the ratio of the pooled means, exactly f; its error is the ratio's blocked error, which is
+// ~0 here since the fluctuation is common to both regions; below 0.3 it is funnel flow, and
+// without wall samples it is undetermined.
+TEST(AnalysisStage, MassFlowIndexIsTheWallOverCentreRatioAndNamesTheRegime) {
+  for (double f : {0.5, 0.2}) {
+    SCOPED_TRACE(f);
+    RatioAccumulator c, w;
+    RatioOfMeans ratio;
+    for (int u = 0; u < 20; ++u) {
+      const double v = 1.0 + 0.1 * std::sin(u);
+      for (int k = 0; k < 10; ++k) {
+        c.add(v);
+        w.add(f * v);
+      }
+      ratio.close_unit(w.unit_sum(), w.unit_count(), c.unit_sum(), c.unit_count());
+      c.close_unit();
+      w.close_unit();
+    }
+    const MassFlowIndex m = mass_flow_index(c, w, ratio);
+    EXPECT_NEAR(m.value, f, 1e-14);
+    EXPECT_EQ(m.v_center, c.mean());
+    EXPECT_EQ(m.v_wall, w.mean());
+    EXPECT_EQ(m.samples_center, 200.0);
+    EXPECT_EQ(m.error, ratio.error());
+    EXPECT_LT(m.error, 1e-6);
+    EXPECT_GT(m.v_center_err, 1e-3);  // each mean alone fluctuates
+    EXPECT_EQ(m.regime, f < 0.3 ? "funnel flow" : "mass flow");
+  }
+  RatioAccumulator c, w;
+  c.add(1.0);
+  c.close_unit();
+  w.close_unit();
+  const MassFlowIndex m = mass_flow_index(c, w, RatioOfMeans{});
+  EXPECT_TRUE(std::isnan(m.value));
+  EXPECT_EQ(m.regime, "undetermined");
+}
+
+// Stage 9, the CSV outputs: field.csv has a row per cell and marks the cells with fewer than
+// min_samples samples (NaN values); its v range is over the valid cells' smoothed means. A
+// file that cannot be written is an AnalysisError naming it, and leaves nothing behind.
+TEST(AnalysisStage, FieldCsvMarksSparseCellsAndAFailedWriteNamesTheFile) {
+  PolarGrid g;
+  g.rho_lo = 0.04;
+  g.drho = 0.01;
+  g.nr = 3;
+  g.np = 2;
+  g.dphi = 0.1;
+  FieldAccumulator field(g);
+  for (int unit = 0; unit < 4; ++unit) {
+    for (int c = 0; c < g.cells(); ++c)
+      for (int k = 0; k < (c == 5 ? 1 : 6); ++k) field.add(c, 0.1 * (c + 1), -1, 0, 0);
+    field.close_unit();
+  }
+  const fs::path dir = fs::temp_directory_path() / ("hf_field_csv_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const FieldStats st = write_field_csv((dir / "field.csv").string(), g, field, 20);
+  EXPECT_EQ(st.marked, 1);  // cell 5 has 4 samples
+  std::ifstream in(dir / "field.csv");
+  std::string line;
+  std::vector<std::string> rows;
+  while (std::getline(in, line)) rows.push_back(line);
+  ASSERT_EQ(rows.size(), 7u);
+  EXPECT_EQ(rows[0].rfind("i_rho,i_phi,rho_lo,", 0), 0u);
+  EXPECT_NE(rows[6].find(",nan,"), std::string::npos) << rows[6];  // the marked cell
+  EXPECT_EQ(rows[6].substr(rows[6].size() - 2), ",0");
+  double lo = 1e9, hi = -1e9;
+  for (int c = 0; c < 5; ++c) {
+    lo = std::min(lo, field.smoothed(c).mean());
+    hi = std::max(hi, field.smoothed(c).mean());
+  }
+  EXPECT_EQ(st.v_min, lo);
+  EXPECT_EQ(st.v_max, hi);
+  const std::string missing = (dir / "no_such_dir" / "field.csv").string();
+  try {
+    write_field_csv(missing, g, field, 20);
+    ADD_FAILURE() << "a write into a missing directory succeeded";
+  } catch (const AnalysisError& e) {
+    EXPECT_NE(std::string(e.what()).find(missing), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(missing));
+  fs::remove_all(dir);
 }
 
 // Stage 2, pass 1, on three snapshots made in memory (z_o = 0.04 m, d = 1 cm): grain 0 leaves

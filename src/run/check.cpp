@@ -65,8 +65,60 @@ std::optional<CheckpointInfo> check_checkpoint(const fs::path& p, const SceneSpe
   }
 }
 
+// What is wrong with a data row of a CSV record ("" when nothing): `cols` finite numbers, the
+// first (time) not before last_t, which it then becomes.
+std::string csv_row_problem(std::string_view line, std::size_t line_no, std::size_t cols,
+                            double& last_t) {
+  std::size_t fields = 0, f0 = 0;
+  for (;;) {
+    const std::size_t f1 = std::min(line.find(',', f0), line.size());
+    double v = 0;
+    const auto res = std::from_chars(line.data() + f0, line.data() + f1, v);
+    if (res.ec != std::errc() || res.ptr != line.data() + f1 || !std::isfinite(v))
+      return "line " + std::to_string(line_no) + ", field " + std::to_string(fields + 1) +
+             " is not a finite number: '" + std::string(line.substr(f0, f1 - f0)) + "'";
+    if (fields == 0) {
+      if (v < last_t)
+        return "line " + std::to_string(line_no) + ": time " + std::to_string(v) +
+               " s is before the previous row's";
+      last_t = v;
+    }
+    ++fields;
+    if (f1 == line.size()) break;
+    f0 = f1 + 1;
+  }
+  if (fields != cols)
+    return "line " + std::to_string(line_no) + " has " + std::to_string(fields) +
+           " fields, expected " + std::to_string(cols);
+  return "";
+}
+
+// Whether the prefix of a CSV record each checkpoint covers is there with the CRC it recorded.
+bool csv_prefixes_agree(const std::string& name, const std::string& text, Report& r,
+                        const std::vector<std::pair<std::string, CheckpointInfo>>& checkpoints,
+                        bool discharge) {
+  bool ok = true;
+  for (const auto& [cp, info] : checkpoints) {
+    const std::uint64_t bytes =
+        discharge ? info.counters.discharge_bytes : info.counters.diagnostics_bytes;
+    const std::uint32_t want =
+        discharge ? info.counters.discharge_crc32 : info.counters.diagnostics_crc32;
+    if (text.size() < bytes) {
+      r.damaged(name + ": " + std::to_string(text.size()) + " bytes, fewer than the " +
+                std::to_string(bytes) + " that " + cp + " covers");
+      ok = false;
+    } else if (info.counters.has_csv_crc32 &&
+               durable::crc32(0, std::string_view(text).substr(0, bytes)) != want) {
+      r.damaged(name + ": its first " + std::to_string(bytes) + " bytes (covered by " + cp +
+                ") do not have the CRC-32 the checkpoint recorded");
+      ok = false;
+    }
+  }
+  return ok;
+}
+
 // Parses a CSV record: header as expected, every row `cols` finite numbers, the first column
-// (time) never decreasing. Returns the number of rows, or reports the first bad line.
+// (time) never decreasing, and the prefixes the checkpoints cover. Reports the first bad line.
 void check_csv(const fs::path& p, const std::string& header, std::size_t cols, Report& r,
                const std::vector<std::pair<std::string, CheckpointInfo>>& checkpoints,
                bool discharge) {
@@ -101,56 +153,16 @@ void check_csv(const fs::path& p, const std::string& header, std::size_t cols, R
         bad = true;
       }
     } else {
-      std::size_t fields = 0, f0 = 0;
-      for (;;) {
-        const std::size_t f1 = std::min(line.find(',', f0), line.size());
-        double v = 0;
-        const auto res = std::from_chars(line.data() + f0, line.data() + f1, v);
-        if (res.ec != std::errc() || res.ptr != line.data() + f1 || !std::isfinite(v)) {
-          r.damaged(name + ": line " + std::to_string(line_no) + ", field " +
-                    std::to_string(fields + 1) + " is not a finite number: '" +
-                    std::string(line.substr(f0, f1 - f0)) + "'");
-          bad = true;
-          break;
-        }
-        if (fields == 0) {
-          if (v < last_t) {
-            r.damaged(name + ": line " + std::to_string(line_no) + ": time " + std::to_string(v) +
-                      " s is before the previous row's");
-            bad = true;
-            break;
-          }
-          last_t = v;
-        }
-        ++fields;
-        if (f1 == line.size()) break;
-        f0 = f1 + 1;
-      }
-      if (!bad && fields != cols) {
-        r.damaged(name + ": line " + std::to_string(line_no) + " has " + std::to_string(fields) +
-                  " fields, expected " + std::to_string(cols));
+      const std::string problem = csv_row_problem(line, line_no, cols, last_t);
+      if (!problem.empty()) {
+        r.damaged(name + ": " + problem);
         bad = true;
       }
       ++rows;
     }
     pos = end + 1;
   }
-  for (const auto& [cp, info] : checkpoints) {
-    const std::uint64_t bytes =
-        discharge ? info.counters.discharge_bytes : info.counters.diagnostics_bytes;
-    const std::uint32_t want =
-        discharge ? info.counters.discharge_crc32 : info.counters.diagnostics_crc32;
-    if (text.size() < bytes) {
-      r.damaged(name + ": " + std::to_string(text.size()) + " bytes, fewer than the " +
-                std::to_string(bytes) + " that " + cp + " covers");
-      bad = true;
-    } else if (info.counters.has_csv_crc32 &&
-               durable::crc32(0, std::string_view(text).substr(0, bytes)) != want) {
-      r.damaged(name + ": its first " + std::to_string(bytes) + " bytes (covered by " + cp +
-                ") do not have the CRC-32 the checkpoint recorded");
-      bad = true;
-    }
-  }
+  if (!csv_prefixes_agree(name, text, r, checkpoints, discharge)) bad = true;
   if (!bad) r.ok(name + " (" + std::to_string(rows) + " rows, agrees with the checkpoints)");
 }
 

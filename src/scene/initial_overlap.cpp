@@ -53,6 +53,107 @@ class CellMap {
   std::size_t mask_ = 0;
   int shift_ = 60;
 };
+// The grains sorted into cells of side h over the bounding box [lo, hi]: idx in cell order
+// (each occupied cell's grains a contiguous run), and a lookup of any cell's run: a dense grid
+// (counting sort, array index) when the box holds no more than a few cells per grain, else a
+// hash of the occupied cells (sparse or scattered grains).
+class CellSort {
+ public:
+  struct Run {
+    std::int64_t cx, cy, cz;
+    std::uint32_t begin, end;
+  };
+
+  CellSort(const std::vector<Vec3>& x, Vec3 lo, Vec3 hi, double h) : lo_(lo), h_(h) {
+    nx_ = cell(hi.x, lo.x) + 1;
+    ny_ = cell(hi.y, lo.y) + 1;
+    nz_ = cell(hi.z, lo.z) + 1;
+    const double cells_total = static_cast<double>(nx_) * static_cast<double>(ny_) * nz_;
+    idx.resize(x.size());
+    dense_ = cells_total <= std::max(8.0 * static_cast<double>(x.size()), 4096.0);
+    if (dense_)
+      sort_dense(x);
+    else
+      sort_hashed(x);
+  }
+
+  std::vector<std::uint32_t> idx;  // grain of each sorted position
+  std::vector<Run> runs;           // the occupied cells
+
+  // The run of cell (ax, ay, az), false when it is outside the box or empty.
+  bool run_of(std::int64_t ax, std::int64_t ay, std::int64_t az, std::uint32_t& b,
+              std::uint32_t& e) const {
+    if (dense_) {
+      if (ax < 0 || ay < 0 || ax >= nx_ || ay >= ny_ || az >= nz_) return false;
+      const std::size_t cn = static_cast<std::size_t>(ax + nx_ * (ay + ny_ * az));
+      b = start_[cn];
+      e = start_[cn + 1];
+      return true;
+    }
+    if (ax < 0 || ay < 0) return false;
+    const auto* run = map_->find(key_of(ax, ay, az));
+    if (!run) return false;
+    b = run->first;
+    e = run->second;
+    return true;
+  }
+
+ private:
+  std::int64_t cell(double v, double l) const {
+    return std::min<std::int64_t>(kMaxCells, static_cast<std::int64_t>((v - l) / h_));
+  }
+
+  void sort_dense(const std::vector<Vec3>& x) {
+    const std::size_t n = x.size();
+    const std::size_t nc = static_cast<std::size_t>(nx_ * ny_ * nz_);
+    std::vector<std::uint32_t> c_of(n);
+    start_.assign(nc + 1, 0);
+    for (std::size_t k = 0; k < n; ++k) {
+      c_of[k] = static_cast<std::uint32_t>(cell(x[k].x, lo_.x) +
+                                           nx_ * (cell(x[k].y, lo_.y) + ny_ * cell(x[k].z, lo_.z)));
+      ++start_[c_of[k] + 1];
+    }
+    for (std::size_t c = 0; c < nc; ++c) start_[c + 1] += start_[c];
+    std::vector<std::uint32_t> fill(start_.begin(), start_.end() - 1);
+    for (std::size_t k = 0; k < n; ++k) idx[fill[c_of[k]]++] = static_cast<std::uint32_t>(k);
+    for (std::size_t c = 0; c < nc; ++c)
+      if (start_[c + 1] > start_[c]) {
+        const std::int64_t cc = static_cast<std::int64_t>(c);
+        runs.push_back({cc % nx_, (cc / nx_) % ny_, cc / (nx_ * ny_), start_[c], start_[c + 1]});
+      }
+  }
+
+  void sort_hashed(const std::vector<Vec3>& x) {
+    const std::size_t n = x.size();
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> order(n);
+    for (std::size_t k = 0; k < n; ++k)
+      order[k] = {key_of(cell(x[k].x, lo_.x), cell(x[k].y, lo_.y), cell(x[k].z, lo_.z)),
+                  static_cast<std::uint32_t>(k)};
+    std::sort(order.begin(), order.end());
+    const std::uint64_t mask = (std::uint64_t{1} << kBits) - 1;
+    for (std::uint32_t k = 0; k < n; ++k) {
+      idx[k] = order[k].second;
+      if (k == 0 || order[k].first != order[k - 1].first) {
+        const std::uint64_t key = order[k].first;
+        if (!runs.empty()) runs.back().end = k;
+        runs.push_back({static_cast<std::int64_t>(key & mask),
+                        static_cast<std::int64_t>((key >> kBits) & mask),
+                        static_cast<std::int64_t>(key >> (2 * kBits)), k, 0});
+      }
+    }
+    runs.back().end = static_cast<std::uint32_t>(n);
+    map_.emplace(runs.size());
+    for (const Run& c : runs) map_->insert(key_of(c.cx, c.cy, c.cz), c.begin, c.end);
+  }
+
+  Vec3 lo_;
+  double h_;
+  std::int64_t nx_ = 0, ny_ = 0, nz_ = 0;
+  bool dense_ = true;
+  std::vector<std::uint32_t> start_;  // dense: first grain of each cell, nx ny nz + 1 entries
+  std::optional<CellMap> map_;
+};
+
 }  // namespace
 
 std::optional<OverlapFinding> find_excess_overlap(const std::vector<Vec3>& x,
@@ -74,71 +175,15 @@ std::optional<OverlapFinding> find_excess_overlap(const std::vector<Vec3>& x,
   for (double extent : {hi.x - lo.x, hi.y - lo.y, hi.z - lo.z})
     h = std::max(h, extent / static_cast<double>(kMaxCells));
   if (!(h > 0)) h = 1;  // all grains at one point (then every pair overlaps anyway)
-  auto cell = [&](double v, double l) {
-    return std::min<std::int64_t>(kMaxCells, static_cast<std::int64_t>((v - l) / h));
-  };
-  const std::int64_t nx = cell(hi.x, lo.x) + 1, ny = cell(hi.y, lo.y) + 1,
-                     nz = cell(hi.z, lo.z) + 1;
-  const double cells_total = static_cast<double>(nx) * static_cast<double>(ny) * nz;
-
-  // The grains in cell order (copies, so each cell's grains are contiguous in memory), and each
-  // occupied cell's run [begin, end) of them.
-  std::vector<std::uint32_t> idx(n);
+  const CellSort cs(x, lo, hi, h);
+  const std::vector<std::uint32_t>& idx = cs.idx;
+  // Copies in cell order, so each cell's grains are contiguous in memory.
   std::vector<Vec3> xs(n);
   std::vector<double> rs(n);
-  struct Run {
-    std::int64_t cx, cy, cz;
-    std::uint32_t begin, end;
-  };
-  std::vector<Run> runs;
-  // Neighbour lookup: a dense grid (counting sort, array index) when the box holds no more than
-  // a few cells per grain, else a hash of the occupied cells (sparse or scattered grains).
-  std::vector<std::uint32_t> start;  // dense: first grain of each cell, nx ny nz + 1 entries
-  std::optional<CellMap> map;
-  const bool dense = cells_total <= std::max(8.0 * static_cast<double>(n), 4096.0);
-  if (dense) {
-    const std::size_t nc = static_cast<std::size_t>(nx * ny * nz);
-    std::vector<std::uint32_t> c_of(n);
-    start.assign(nc + 1, 0);
-    for (std::size_t k = 0; k < n; ++k) {
-      c_of[k] = static_cast<std::uint32_t>(cell(x[k].x, lo.x) +
-                                           nx * (cell(x[k].y, lo.y) + ny * cell(x[k].z, lo.z)));
-      ++start[c_of[k] + 1];
-    }
-    for (std::size_t c = 0; c < nc; ++c) start[c + 1] += start[c];
-    std::vector<std::uint32_t> fill(start.begin(), start.end() - 1);
-    for (std::size_t k = 0; k < n; ++k) idx[fill[c_of[k]]++] = static_cast<std::uint32_t>(k);
-    for (std::size_t c = 0; c < nc; ++c)
-      if (start[c + 1] > start[c]) {
-        const std::int64_t cc = static_cast<std::int64_t>(c);
-        runs.push_back({cc % nx, (cc / nx) % ny, cc / (nx * ny), start[c], start[c + 1]});
-      }
-  } else {
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> order(n);
-    for (std::size_t k = 0; k < n; ++k)
-      order[k] = {key_of(cell(x[k].x, lo.x), cell(x[k].y, lo.y), cell(x[k].z, lo.z)),
-                  static_cast<std::uint32_t>(k)};
-    std::sort(order.begin(), order.end());
-    const std::uint64_t mask = (std::uint64_t{1} << kBits) - 1;
-    for (std::uint32_t k = 0; k < n; ++k) {
-      idx[k] = order[k].second;
-      if (k == 0 || order[k].first != order[k - 1].first) {
-        const std::uint64_t key = order[k].first;
-        if (!runs.empty()) runs.back().end = k;
-        runs.push_back({static_cast<std::int64_t>(key & mask),
-                        static_cast<std::int64_t>((key >> kBits) & mask),
-                        static_cast<std::int64_t>(key >> (2 * kBits)), k, 0});
-      }
-    }
-    runs.back().end = static_cast<std::uint32_t>(n);
-    map.emplace(runs.size());
-    for (const Run& c : runs) map->insert(key_of(c.cx, c.cy, c.cz), c.begin, c.end);
-  }
   for (std::size_t k = 0; k < n; ++k) {
     xs[k] = x[idx[k]];
     rs[k] = r[idx[k]];
   }
-
   std::optional<OverlapFinding> worst;
   std::size_t count = 0;
   auto test = [&](std::uint32_t p, std::uint32_t q) {
@@ -159,24 +204,12 @@ std::optional<OverlapFinding> find_excess_overlap(const std::vector<Vec3>& x,
   static constexpr int kHalf[13][3] = {{1, 0, 0},  {-1, 1, 0}, {0, 1, 0},  {1, 1, 0}, {-1, -1, 1},
                                        {0, -1, 1}, {1, -1, 1}, {-1, 0, 1}, {0, 0, 1}, {1, 0, 1},
                                        {-1, 1, 1}, {0, 1, 1},  {1, 1, 1}};
-  for (const Run& c : runs) {
+  for (const CellSort::Run& c : cs.runs) {
     for (std::uint32_t p = c.begin; p < c.end; ++p)
       for (std::uint32_t q = p + 1; q < c.end; ++q) test(p, q);
     for (const auto& o : kHalf) {
-      const std::int64_t ax = c.cx + o[0], ay = c.cy + o[1], az = c.cz + o[2];
       std::uint32_t b, e;
-      if (dense) {
-        if (ax < 0 || ay < 0 || ax >= nx || ay >= ny || az >= nz) continue;
-        const std::size_t cn = static_cast<std::size_t>(ax + nx * (ay + ny * az));
-        b = start[cn];
-        e = start[cn + 1];
-      } else {
-        if (ax < 0 || ay < 0) continue;
-        const auto* run = map->find(key_of(ax, ay, az));
-        if (!run) continue;
-        b = run->first;
-        e = run->second;
-      }
+      if (!cs.run_of(c.cx + o[0], c.cy + o[1], c.cz + o[2], b, e)) continue;
       for (std::uint32_t p = c.begin; p < c.end; ++p)
         for (std::uint32_t q = b; q < e; ++q) test(p, q);
     }

@@ -38,70 +38,121 @@ void build_structure(const SceneSpec& s, Engine& e) {
     e.walls.cones.push_back({c.alpha_deg * kDeg, c.orifice, c.height, c.material, true});
 }
 
+namespace {
+
+// Ids count on from the largest so far; n more must stay below the wall keys.
+void check_id_room(const SceneSpec& s, std::uint64_t next, std::size_t n, const std::string& what) {
+  if (next + n > kWallKeyBase) {
+    std::ostringstream m;
+    m << s.source_path << ": " << what << ": grain ids would pass 4294901759 (2^32 - 65537; "
+      << "wall keys live above): the packing file's ids leave no room for " << n << " more";
+    throw ConfigError(m.str());
+  }
+}
+
+// The [packing] file's grains, with their own ids; *resolved gets the file as read.
+PackingGrains add_packing_grains(const SceneSpec& s, ParticleArrays& P, std::uint64_t& next,
+                                 PackingSpec* resolved) {
+  const PackingSpec& ps = *s.packing;
+  PackingGrains pk = read_packing(ps, s.materials[ps.material], s.source_path);
+  const double density = s.materials[ps.material].density;
+  for (std::size_t k = 0; k < pk.size(); ++k) {
+    P.add(pk.id[k], pk.pos[k], pk.vel[k], pk.omega[k], pk.radius[k], density,
+          static_cast<std::uint8_t>(ps.material));
+    next = std::max<std::uint64_t>(next, pk.id[k] + 1ull);
+  }
+  if (resolved) {
+    *resolved = ps;
+    resolved->format = pk.format;
+    if (pk.format == "csv") resolved->time = pk.time;
+    resolved->digest = pk.digest;
+  }
+  return pk;
+}
+
+// [lattice]: count grains on a cubic lattice in the box, radii and velocities jittered.
+void add_lattice_grains(const SceneSpec& s, ParticleArrays& P, std::uint64_t& next) {
+  const LatticeSpec& l = *s.lattice;
+  std::mt19937_64 rng(s.seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const double rmax = l.radius * (1 + l.radius_spread);
+  const int nx = static_cast<int>((l.hi.x - l.lo.x - 2 * rmax) / l.spacing) + 1;
+  const int ny = static_cast<int>((l.hi.y - l.lo.y - 2 * rmax) / l.spacing) + 1;
+  const int nz = static_cast<int>((l.hi.z - l.lo.z - 2 * rmax) / l.spacing) + 1;
+  const std::size_t fit = nx > 0 && ny > 0 && nz > 0 ? std::size_t(nx) * ny * nz : 0;
+  if (fit < l.count) {
+    std::ostringstream m;
+    m << s.source_path << ": key 'lattice.count' = " << l.count << ": only " << fit
+      << " sites of spacing " << l.spacing << " m fit in the box; enlarge box_max or lower "
+      << "lattice.spacing";
+    throw ConfigError(m.str());
+  }
+  check_id_room(s, next, l.count, "[lattice]");
+  for (std::size_t k = 0; k < l.count; ++k) {
+    const int ix = k % nx, iy = (k / nx) % ny, iz = static_cast<int>(k / (std::size_t(nx) * ny));
+    const Vec3 x{l.lo.x + rmax + ix * l.spacing, l.lo.y + rmax + iy * l.spacing,
+                 l.lo.z + rmax + iz * l.spacing};
+    const double r = l.radius * (1 + l.radius_spread * u(rng));
+    const Vec3 v{l.velocity * u(rng), l.velocity * u(rng), l.velocity * u(rng)};
+    P.add(static_cast<std::uint32_t>(next++), x, v, {}, r, s.materials[l.material].density,
+          static_cast<std::uint8_t>(l.material));
+  }
+}
+
+// Explicit grains [first, end) (the packing file's from first, the [[particle]] tables' from
+// first_table) may start in contact (a settled packing), up to max_initial_overlap of the
+// smaller radius; a deeper overlap is a scene error naming both grains, not physics. (Overlaps
+// with walls are the run's check_health after init.)
+void check_start_overlaps(const SceneSpec& s, const ParticleArrays& P, std::size_t first,
+                          std::size_t first_table, std::size_t end,
+                          const std::optional<PackingGrains>& pk) {
+  const std::vector<Vec3> x(P.pos.begin() + first, P.pos.begin() + end);
+  const std::vector<double> r(P.radius.begin() + first, P.radius.begin() + end);
+  const auto f = find_excess_overlap(x, r, s.max_initial_overlap);
+  if (!f) return;
+  auto grain = [&](std::size_t k) {
+    std::ostringstream o;
+    const std::size_t at = first + k;
+    o << "grain " << at << " (id " << P.id[at] << ", ";
+    if (at < first_table) {
+      o << pk->origin(at - first);
+    } else {
+      const std::size_t t = at - first_table;
+      o << "particle[" << t << "]";
+      if (s.particles[t].line) o << " at line " << s.particles[t].line;
+    }
+    return o.str() + ")";
+  };
+  std::ostringstream m;
+  m.precision(6);
+  const double d = norm(x[f->i] - x[f->j]);
+  m << s.source_path << ": " << grain(f->i) << " and " << grain(f->j) << " start overlapping by "
+    << f->overlap << " m, " << f->relative << " of the smaller radius "
+    << std::min(r[f->i], r[f->j]) << " m (centres " << d << " m apart, radii sum "
+    << r[f->i] + r[f->j] << " m); key 'scene.max_initial_overlap' allows " << s.max_initial_overlap
+    << " of the smaller radius";
+  if (f->pairs > 1) m << " (" << f->pairs << " pairs exceed it; this is the deepest)";
+  m << ". Move the grains apart or raise scene.max_initial_overlap (below 0.2)";
+  throw ConfigError(m.str());
+}
+
+}  // namespace
+
 void add_scene_grains(const SceneSpec& s, Engine& e, PackingSpec* resolved) {
   ParticleArrays& P = e.particles;
   // Ids count on from the largest so far: 0..N-1 in order when there is no packing file.
   std::uint64_t next = 0;
   for (const std::uint32_t id : P.id) next = std::max<std::uint64_t>(next, id + 1ull);
-  auto take_ids = [&](std::size_t n, const std::string& what) {
-    if (next + n > kWallKeyBase) {
-      std::ostringstream m;
-      m << s.source_path << ": " << what << ": grain ids would pass 4294901759 (2^32 - 65537; "
-        << "wall keys live above): the packing file's ids leave no room for " << n << " more";
-      throw ConfigError(m.str());
-    }
-  };
   const std::size_t first = P.size();
   std::optional<PackingGrains> pk;
-  if (s.packing) {
-    const PackingSpec& ps = *s.packing;
-    pk = read_packing(ps, s.materials[ps.material], s.source_path);
-    const double density = s.materials[ps.material].density;
-    for (std::size_t k = 0; k < pk->size(); ++k) {
-      P.add(pk->id[k], pk->pos[k], pk->vel[k], pk->omega[k], pk->radius[k], density,
-            static_cast<std::uint8_t>(ps.material));
-      next = std::max<std::uint64_t>(next, pk->id[k] + 1ull);
-    }
-    if (resolved) {
-      *resolved = ps;
-      resolved->format = pk->format;
-      if (pk->format == "csv") resolved->time = pk->time;
-      resolved->digest = pk->digest;
-    }
-  }
+  if (s.packing) pk = add_packing_grains(s, P, next, resolved);
   const std::size_t first_table = P.size();
-  take_ids(s.particles.size(), "[[particle]] tables");
+  check_id_room(s, next, s.particles.size(), "[[particle]] tables");
   for (const ParticleSpec& p : s.particles)
     P.add(static_cast<std::uint32_t>(next++), p.position, p.velocity, p.angular_velocity, p.radius,
           s.materials[p.material].density, static_cast<std::uint8_t>(p.material));
   const std::size_t explicit_end = P.size();
-  if (s.lattice) {
-    const LatticeSpec& l = *s.lattice;
-    std::mt19937_64 rng(s.seed);
-    std::uniform_real_distribution<double> u(-1.0, 1.0);
-    const double rmax = l.radius * (1 + l.radius_spread);
-    const int nx = static_cast<int>((l.hi.x - l.lo.x - 2 * rmax) / l.spacing) + 1;
-    const int ny = static_cast<int>((l.hi.y - l.lo.y - 2 * rmax) / l.spacing) + 1;
-    const int nz = static_cast<int>((l.hi.z - l.lo.z - 2 * rmax) / l.spacing) + 1;
-    const std::size_t fit = nx > 0 && ny > 0 && nz > 0 ? std::size_t(nx) * ny * nz : 0;
-    if (fit < l.count) {
-      std::ostringstream m;
-      m << s.source_path << ": key 'lattice.count' = " << l.count << ": only " << fit
-        << " sites of spacing " << l.spacing << " m fit in the box; enlarge box_max or lower "
-        << "lattice.spacing";
-      throw ConfigError(m.str());
-    }
-    take_ids(l.count, "[lattice]");
-    for (std::size_t k = 0; k < l.count; ++k) {
-      const int ix = k % nx, iy = (k / nx) % ny, iz = static_cast<int>(k / (std::size_t(nx) * ny));
-      const Vec3 x{l.lo.x + rmax + ix * l.spacing, l.lo.y + rmax + iy * l.spacing,
-                   l.lo.z + rmax + iz * l.spacing};
-      const double r = l.radius * (1 + l.radius_spread * u(rng));
-      const Vec3 v{l.velocity * u(rng), l.velocity * u(rng), l.velocity * u(rng)};
-      P.add(static_cast<std::uint32_t>(next++), x, v, {}, r, s.materials[l.material].density,
-            static_cast<std::uint8_t>(l.material));
-    }
-  }
+  if (s.lattice) add_lattice_grains(s, P, next);
   if (s.hopper) {
     const HopperSpec& h = *s.hopper;
     const ConeWall& cone = e.walls.cones.front();
@@ -110,37 +161,7 @@ void add_scene_grains(const SceneSpec& s, Engine& e, PackingSpec* resolved) {
     add_hopper_grains(e, sites, h.radius, h.radius_spread, s.materials[h.material].density,
                       h.fill_velocity, s.seed, static_cast<std::uint8_t>(h.material));
   }
-  // Explicit grains may start in contact (a settled packing), up to max_initial_overlap of the
-  // smaller radius; a deeper overlap is a scene error, not physics. (Overlaps with walls are the
-  // run's check_health after init.)
-  const std::vector<Vec3> x(P.pos.begin() + first, P.pos.begin() + explicit_end);
-  const std::vector<double> r(P.radius.begin() + first, P.radius.begin() + explicit_end);
-  if (const auto f = find_excess_overlap(x, r, s.max_initial_overlap)) {
-    auto grain = [&](std::size_t k) {
-      std::ostringstream o;
-      const std::size_t at = first + k;
-      o << "grain " << at << " (id " << P.id[at] << ", ";
-      if (at < first_table) {
-        o << pk->origin(at - first);
-      } else {
-        const std::size_t t = at - first_table;
-        o << "particle[" << t << "]";
-        if (s.particles[t].line) o << " at line " << s.particles[t].line;
-      }
-      return o.str() + ")";
-    };
-    std::ostringstream m;
-    m.precision(6);
-    const double d = norm(x[f->i] - x[f->j]);
-    m << s.source_path << ": " << grain(f->i) << " and " << grain(f->j) << " start overlapping by "
-      << f->overlap << " m, " << f->relative << " of the smaller radius "
-      << std::min(r[f->i], r[f->j]) << " m (centres " << d << " m apart, radii sum "
-      << r[f->i] + r[f->j] << " m); key 'scene.max_initial_overlap' allows "
-      << s.max_initial_overlap << " of the smaller radius";
-    if (f->pairs > 1) m << " (" << f->pairs << " pairs exceed it; this is the deepest)";
-    m << ". Move the grains apart or raise scene.max_initial_overlap (below 0.2)";
-    throw ConfigError(m.str());
-  }
+  check_start_overlaps(s, P, first, first_table, explicit_end, pk);
 }
 
 std::optional<HopperController> make_hopper_controller(const SceneSpec& s, const Engine& e) {
