@@ -12,6 +12,9 @@
 
 #include "engine.hpp"
 #include "impact.hpp"
+#include "io/checkpoint.hpp"
+#include "run/observers.hpp"
+#include "scene/config.hpp"
 
 namespace {
 
@@ -211,4 +214,49 @@ TEST(Stability, StepLimitsIgnorePairsThatCannotTouch) {
   same.particles.add(0, {0, 0, 0.01}, {}, {}, 0.005, 8000, 0);
   same.init();
   EXPECT_NEAR(stiff.limit / same.step_limits(3.0).limit, std::pow(2.0, -0.4), 1e-3);
+}
+
+// The run loop's observers alone (src/run/observers.hpp). A periodic observer acts at whole
+// multiples of its interval, and one with interval 0 never.
+TEST(RunObservers, PeriodicActsAtWholeMultiplesOnly) {
+  hf::run::EnergyWatch every250(250);
+  EXPECT_EQ(every250.next_step(0), 250);
+  EXPECT_EQ(every250.next_step(249), 250);
+  EXPECT_EQ(every250.next_step(250), 500);
+  EXPECT_TRUE(every250.due(500));
+  EXPECT_FALSE(every250.due(501));
+  hf::run::VtkSeries off(0);
+  EXPECT_EQ(off.next_step(7), hf::run::Observer::kNever);
+  EXPECT_FALSE(off.due(0));
+}
+
+// The energy watch: a dissipative collision passes; velocities scaled by 10 between two checks
+// (the signature of an integrator adding energy) stop the run with NumericalBlowup; the same
+// jump after restart() (the hopper moved grains by hand) becomes the new baseline.
+TEST(RunObservers, EnergyWatchCatchesARiseUnlessGrainsWereMovedByHand) {
+  for (bool moved_by_hand : {false, true}) {
+    SCOPED_TRACE(moved_by_hand);
+    hf::Engine e = two_grain_engine(1e-6, 0.1);
+    const hf::SceneSpec spec;
+    hf::RunCounters counters;
+    const std::filesystem::path dir = std::filesystem::temp_directory_path();
+    hf::run::RunLog log;
+    hf::run::RunState st(spec, e, nullptr, counters, dir, log);
+    hf::run::EnergyWatch watch(10);
+    watch.at_start(st);
+    e.run(10);
+    EXPECT_NO_THROW(watch.after_chunk(st));
+    for (hf::Vec3& v : e.particles.vel) v = 10.0 * v;
+    e.run(5);
+    EXPECT_NO_THROW(watch.after_chunk(st));  // step 15: not due
+    e.run(5);
+    if (moved_by_hand) {
+      watch.restart();
+      EXPECT_NO_THROW(watch.after_chunk(st));
+      e.run(10);
+      EXPECT_NO_THROW(watch.after_chunk(st));  // no rise from the new baseline
+    } else {
+      EXPECT_THROW(watch.after_chunk(st), hf::NumericalBlowup);
+    }
+  }
 }
