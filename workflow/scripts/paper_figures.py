@@ -10,6 +10,7 @@ for the runs that RESULTS_DIR lacks; OUT_DIR
   landscape.png        velocity field over (rho, phi), alpha = 60 deg, D = 8R, 16R, 24R
   profiles_alpha60.png v_c, v_w (log-log) and I_LMF(rho), alpha = 60 deg, every D
   profiles_D8R.png     the same for D = 8R and every alpha
+  profiles_D12R.png    the same for D = 12R and every alpha
   discharge.png        discharge rate against D per alpha, with Beverloo fitted to the cases
   cases.md, cases.json the table of every case (n_c, n_w, I_MF and regime, rate, window)
   beverloo.json        the fit: C and k with errors, per alpha and for all cases
@@ -298,8 +299,9 @@ def main():
     rs = main_runs(runs)
     made.append(profiles([r for r in rs if r["alpha"] == 60], "v", "alpha = 60°, every D",
                          os.path.join(out, "profiles_alpha60.png")))
-    made.append(profiles([r for r in rs if r["DR"] == 8], "v", "D = 8R, every alpha",
-                         os.path.join(out, "profiles_D8R.png")))
+    for DR in (8, 12):
+        made.append(profiles([r for r in rs if r["DR"] == DR], "v", f"D = {DR}R, every alpha",
+                             os.path.join(out, f"profiles_D{DR}R.png")))
     path, fits = discharge(runs, out)
     made.append(path)
     with open(os.path.join(out, "beverloo.json"), "w") as f:
