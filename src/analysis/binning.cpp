@@ -7,7 +7,6 @@ namespace hf::analysis {
 
 namespace {
 
-
 // Where a grain above the orifice plane counts, shared by both passes: its field cell and
 // profile bin (-1: none) and its centre, wall and Mass Flow Index regions.
 struct Place {
