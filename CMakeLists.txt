@@ -56,6 +56,10 @@ target_compile_options(hf_kernels INTERFACE -Wall -Wextra -ffp-contract=off -fno
 if(HOPPERFLOW_NATIVE)
   target_compile_options(hf_kernels INTERFACE -march=native)
 endif()
+# The kernels' dispatch (Engine::select_step) in one object, so that only it instantiates every
+# kernel variant; everything that builds an Engine links it.
+add_library(hf_engine STATIC kernels/engine_dispatch.cpp)
+target_link_libraries(hf_engine PUBLIC hf_kernels)
 
 # src/, one folder a layer (ARCHITECTURE.md): scene/ (configuration, scene builder, hopper fill),
 # io/ (durable files, HDF5, snapshots, checkpoints, XDMF, packing readers), run/ (the run driver
@@ -64,7 +68,7 @@ file(GLOB HF_CORE_SOURCES CONFIGURE_DEPENDS src/scene/*.cpp src/io/*.cpp src/run
      src/analysis/*.cpp)
 add_library(hf_core STATIC ${HF_CORE_SOURCES})
 target_include_directories(hf_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src ${HDF5_INCLUDE_DIRS})
-target_link_libraries(hf_core PUBLIC hf_kernels Eigen3::Eigen tomlplusplus::tomlplusplus
+target_link_libraries(hf_core PUBLIC hf_engine Eigen3::Eigen tomlplusplus::tomlplusplus
                                      nlohmann_json::nlohmann_json PkgConfig::FFTW3 CLI11::CLI11
                                      ${HDF5_C_LIBRARIES} ZLIB::ZLIB)
 target_compile_definitions(hf_core PUBLIC HOPPERFLOW_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
@@ -83,7 +87,7 @@ if(HOPPERFLOW_BUILD_TESTS)
   file(GLOB HF_TEST_SOURCES CONFIGURE_DEPENDS tests/*.cpp)
   # The engine tests alone (header-only kernels, no hf_core): the ThreadSanitizer stage.
   add_executable(hf_engine_tests EXCLUDE_FROM_ALL tests/test_engine.cpp)
-  target_link_libraries(hf_engine_tests PRIVATE hf_kernels GTest::gtest_main)
+  target_link_libraries(hf_engine_tests PRIVATE hf_engine GTest::gtest_main)
   # The I/O tests alone (run, resume, faults, packings, readers): the ASan+UBSan stage of CI
   # (scripts/sanitize.sh asan-io), which builds only these and the program.
   add_executable(hf_io_tests EXCLUDE_FROM_ALL tests/test_run.cpp tests/test_packing.cpp

@@ -393,21 +393,29 @@ class Engine {
     }
   }
 
-  void select_step() {
-    neighbors.acc.with_damping = settings.integrator == Integrator::kImplicitDamping;
-    if (settings.friction) {
-      if (settings.normal_damping)
-        select_for_law<ContactLaw<HertzNormal<true>, CundallStrack>>();
-      else
-        select_for_law<ContactLaw<HertzNormal<false>, CundallStrack>>();
-    } else {
-      if (settings.normal_damping)
-        select_for_law<ContactLaw<HertzNormal<true>, Frictionless>>();
-      else
-        select_for_law<ContactLaw<HertzNormal<false>, Frictionless>>();
-    }
-  }
+  // Picks the step's kernels. It takes the address of every variant (laws x materials x
+  // integrators x instruction sets), so it is compiled in one translation unit only,
+  // kernels/engine_dispatch.cpp (library hf_engine): a file that includes this header does not
+  // instantiate the kernels unless it calls them itself.
+  void select_step();
 };
+
+#ifdef HOPPERFLOW_ENGINE_DISPATCH
+void Engine::select_step() {
+  neighbors.acc.with_damping = settings.integrator == Integrator::kImplicitDamping;
+  if (settings.friction) {
+    if (settings.normal_damping)
+      select_for_law<ContactLaw<HertzNormal<true>, CundallStrack>>();
+    else
+      select_for_law<ContactLaw<HertzNormal<false>, CundallStrack>>();
+  } else {
+    if (settings.normal_damping)
+      select_for_law<ContactLaw<HertzNormal<true>, Frictionless>>();
+    else
+      select_for_law<ContactLaw<HertzNormal<false>, Frictionless>>();
+  }
+}
+#endif
 
 inline Diagnostics Engine::diagnostics() const {
   const ParticleArrays& P = particles;

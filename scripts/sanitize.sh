@@ -4,7 +4,7 @@
 #         into build-asan/: hf_tests and hopperflow (the tests spawn the sanitized binary through
 #         HOPPERFLOW_BINARY), the whole GoogleTest suite through ctest.
 #   asan-io  the same build, but only hopperflow and hf_io_tests (the run, resume, fault, packing
-#         and reader tests; about half the build time), run directly.
+#         and reader tests), in two shards side by side: CI's stage (scripts/test.sh).
 #   tsan  clang, -fsanitize=thread with LLVM's OpenMP runtime (libomp) and its Archer tool, which
 #         tells ThreadSanitizer about OpenMP's barriers and worksharing (libgomp is not
 #         instrumented and gives false reports), into build-tsan/: only hf_engine_tests
@@ -27,7 +27,20 @@ if [ "$stage" = asan ] || [ "$stage" = asan-io ] || [ "$stage" = all ]; then
   if [ "$stage" = asan-io ]; then
     cmake --build build-asan -j"$(nproc)" --target hopperflow hf_io_tests
     t1=$(date +%s)
-    build-asan/hf_io_tests
+    # Two gtest shards side by side (the tests are mostly one-thread runs of the program).
+    GTEST_TOTAL_SHARDS=2 GTEST_SHARD_INDEX=0 build-asan/hf_io_tests > build-asan/io_shard0.log 2>&1 &
+    shard0=$!
+    rc1=0
+    GTEST_TOTAL_SHARDS=2 GTEST_SHARD_INDEX=1 build-asan/hf_io_tests > build-asan/io_shard1.log 2>&1 ||
+      rc1=$?
+    rc0=0
+    wait "$shard0" || rc0=$?
+    tail -n 3 build-asan/io_shard0.log build-asan/io_shard1.log
+    if [ "$rc0" != 0 ] || [ "$rc1" != 0 ]; then
+      cat build-asan/io_shard0.log build-asan/io_shard1.log
+      echo "sanitize: asan-io: a test failed or a sanitizer reported (shards: $rc0, $rc1)" >&2
+      exit 1
+    fi
   else
     cmake --build build-asan -j"$(nproc)" --target hopperflow hf_tests
     t1=$(date +%s)
