@@ -9,7 +9,7 @@ set(HF_FUZZ_SOURCES scene/config.cpp scene/scene.cpp scene/hopper_fill.cpp
 list(TRANSFORM HF_FUZZ_SOURCES PREPEND ${PROJECT_SOURCE_DIR}/src/)
 add_library(hf_fuzz_core STATIC ${HF_FUZZ_SOURCES})
 target_include_directories(hf_fuzz_core PUBLIC ${PROJECT_SOURCE_DIR}/src ${HDF5_INCLUDE_DIRS})
-target_link_libraries(hf_fuzz_core PUBLIC hf_engine Eigen3::Eigen tomlplusplus::tomlplusplus
+target_link_libraries(hf_fuzz_core PUBLIC hf_kernels Eigen3::Eigen tomlplusplus::tomlplusplus
                                           nlohmann_json::nlohmann_json ${HDF5_C_LIBRARIES}
                                           ZLIB::ZLIB)
 target_compile_definitions(hf_fuzz_core PUBLIC HOPPERFLOW_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
