@@ -42,27 +42,43 @@ class Report {
 struct CheckpointInfo {
   RunCounters counters;
   std::int64_t step = 0;
+  std::size_t grains = 0;
 };
+
+// The checkpoint at p loaded into an engine built from the run's scene (throws IoError).
+CheckpointInfo load_checkpoint(const fs::path& p, const SceneSpec& spec) {
+  Engine e;
+  build_structure(spec, e);
+  auto hopper = make_hopper_controller(spec, e);
+  CheckpointInfo info;
+  read_checkpoint(p.string(), e, hopper ? &*hopper : nullptr, info.counters);
+  info.step = e.step_count;
+  info.grains = e.particles.size();
+  return info;
+}
 
 std::optional<CheckpointInfo> check_checkpoint(const fs::path& p, const SceneSpec& spec,
                                                Report& r) {
   if (!fs::exists(p)) return std::nullopt;
   try {
-    Engine e;
-    build_structure(spec, e);
-    auto hopper = make_hopper_controller(spec, e);
-    CheckpointInfo info;
-    read_checkpoint(p.string(), e, hopper ? &*hopper : nullptr, info.counters);
-    info.step = e.step_count;
+    const CheckpointInfo info = load_checkpoint(p, spec);
     std::ostringstream m;
-    m << p.filename().string() << " (t = " << static_cast<double>(e.step_count) * spec.engine.dt
-      << " s, " << e.particles.size() << " grains, digest verified)";
+    m << p.filename().string() << " (t = " << static_cast<double>(info.step) * spec.engine.dt
+      << " s, " << info.grains << " grains, digest verified)";
     r.ok(m.str());
     return info;
   } catch (const std::exception& err) {
     r.damaged(p.filename().string() + ": " + err.what());
     return std::nullopt;
   }
+}
+
+// A run directory's scene.toml (throws ConfigError); one from before the reinsertion key put
+// grains back on top (as the run driver reads it on resume).
+SceneSpec load_run_scene(const fs::path& dir) {
+  SceneSpec spec = load_scene((dir / "scene.toml").string());
+  if (spec.hopper && spec.hopper->reinsertion.empty()) spec.hopper->reinsertion = "top";
+  return spec;
 }
 
 // What is wrong with a data row of a CSV record ("" when nothing): `cols` finite numbers, the
@@ -246,13 +262,12 @@ int check_run_dir(const std::string& dir_s, std::ostream& out) {
   }
   SceneSpec spec;
   try {
-    spec = load_scene((dir / "scene.toml").string());
+    spec = load_run_scene(dir);
     r.ok("scene.toml");
   } catch (const std::exception& e) {
     r.damaged(std::string("scene.toml: ") + e.what());
     return 1;
   }
-  if (spec.hopper && spec.hopper->reinsertion.empty()) spec.hopper->reinsertion = "top";
   std::vector<std::pair<std::string, CheckpointInfo>> cps;
   std::optional<CheckpointInfo> latest;
   for (const char* name : {"checkpoint.h5", "checkpoint.prev.h5"}) {
@@ -292,12 +307,11 @@ int seal_run_dir(const std::string& dir_s, std::ostream& out) {
   }
   SceneSpec spec;
   try {
-    spec = load_scene((dir / "scene.toml").string());
+    spec = load_run_scene(dir);
   } catch (const std::exception& e) {
     out << "error: scene.toml: " << e.what() << "\n";
     return 2;
   }
-  if (spec.hopper && spec.hopper->reinsertion.empty()) spec.hopper->reinsertion = "top";
   std::vector<fs::path> files;
   for (const char* name : {"checkpoint.h5", "checkpoint.prev.h5"})
     if (fs::exists(dir / name)) files.push_back(dir / name);
@@ -317,15 +331,10 @@ int seal_run_dir(const std::string& dir_s, std::ostream& out) {
       bytes.insert(0, durable::kUserBlock, '\0');
       durable::seal(bytes);
       durable::write_file(sealing, bytes, site);
-      if (is_checkpoint) {
-        Engine e;
-        build_structure(spec, e);
-        auto hopper = make_hopper_controller(spec, e);
-        RunCounters c;
-        read_checkpoint(sealing, e, hopper ? &*hopper : nullptr, c);
-      } else {
+      if (is_checkpoint)
+        load_checkpoint(sealing, spec);
+      else
         read_snapshot(sealing);
-      }
       durable::write_file(f.string(), bytes, site);
       fs::remove(sealing);
       out << "sealed   " << name << '\n';
