@@ -56,7 +56,13 @@ def load_run(d, an, runs):
         if os.path.isfile(wf):
             with open(wf) as f:
                 w = json.load(f)
-            r["wall_s"] = sum(x.get("wall_seconds", 0) or 0 for x in w.get("sessions", []))
+            # a session killed with its engine has no wall_seconds, only the wrapper's last
+            # heartbeat (wall_seconds_so_far) or, from before the heartbeat, nothing: the sum is
+            # then a lower bound
+            ss = w.get("sessions", [])
+            r["wall_s"] = sum(x.get("wall_seconds") or x.get("wall_seconds_so_far") or 0
+                              for x in ss)
+            r["wall_s_lower_bound"] = any(x.get("wall_seconds") is None for x in ss)
             break
     m = MAIN.match(name)
     if m:
@@ -252,6 +258,18 @@ def discharge(runs, out):
     return path, fits
 
 
+def turnovers(d, st):
+    """How many times the hopper's grains passed the orifice in the steady window: W T / N."""
+    W, n = d.get("rate_grains_per_s"), d.get("mean_in_hopper")
+    if not W or not n:
+        return float("nan")
+    return W * (st["t_end_s"] - st["t_start_s"]) / n
+
+
+def yes_no(v):
+    return "-" if v is None else ("yes" if v else "no")
+
+
 def table(runs, out):
     rows = []
     for key in sorted(runs, key=lambda k: (runs[k].get("alpha", 999), runs[k].get("DR", 999), k)):
@@ -269,19 +287,28 @@ def table(runs, out):
             "rate_err": d.get("rate_grains_per_s_err"),
             "beverloo_ratio": s["beverloo"].get("measured_over_predicted"),
             "t_start_s": st.get("t_start_s"), "t_end_s": st.get("t_end_s"),
-            "quantity": s["options"].get("quantity"), "wall_s": r.get("wall_s")})
+            "turnovers": turnovers(d, st),
+            "forcing_10hz": (s.get("spectra") or {}).get("reinsertion_forcing", {}).get("detected"),
+            "other_periodicities": len((s.get("spectra") or {}).get("other_periodicities", [])),
+            "quantity": s["options"].get("quantity"), "wall_s": r.get("wall_s"),
+            "wall_s_lower_bound": r.get("wall_s_lower_bound", False)})
     with open(os.path.join(out, "cases.json"), "w") as f:
         json.dump(rows, f, indent=1)
     lines = ["| case | preset | n_c | n_w | I_MF (regime) | I_LMF range | rate (grains/s) | "
-             "rate / Beverloo(C=0.58, k=1.5) | steady window (s) | wall time (h) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "rate / Beverloo(C=0.58, k=1.5) | steady window (s) | turnovers | "
+             "FFTW: 10 Hz forcing / other peaks | wall time (h) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
         wall = f"{x['wall_s'] / 3600:.2f}" if x.get("wall_s") else "-"
+        if x.get("wall_s") and x["wall_s_lower_bound"]:
+            wall = "≥ " + wall  # a session was killed before it could record its wall time
         lines.append(
             f"| {x['case']} | {x['preset']} | {fmt(x['n_c'], x['n_c_err'])} | "
             f"{fmt(x['n_w'], x['n_w_err'])} | {fmt(x['I_MF'], x['I_MF_err'])} ({x['regime']}) | "
             f"{x['I_LMF_min']:.2f}-{x['I_LMF_max']:.2f} | {fmt(x['rate_grains_per_s'], x['rate_err'])}"
-            f" | {x['beverloo_ratio']:.2f} | {x['t_start_s']:.2f}-{x['t_end_s']:.2f} | {wall} |")
+            f" | {x['beverloo_ratio']:.2f} | {x['t_start_s']:.2f}-{x['t_end_s']:.2f} | "
+            f"{x['turnovers']:.2f} | {yes_no(x['forcing_10hz'])} / {x['other_periodicities']} | "
+            f"{wall} |")
     with open(os.path.join(out, "cases.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     return rows
@@ -299,7 +326,7 @@ def main():
     rs = main_runs(runs)
     made.append(profiles([r for r in rs if r["alpha"] == 60], "v", "alpha = 60°, every D",
                          os.path.join(out, "profiles_alpha60.png")))
-    for DR in (8, 12):
+    for DR in (8, 12, 16, 24):
         made.append(profiles([r for r in rs if r["DR"] == DR], "v", f"D = {DR}R, every alpha",
                              os.path.join(out, f"profiles_D{DR}R.png")))
     path, fits = discharge(runs, out)

@@ -115,8 +115,10 @@ def scene_copy_with_preset(scene, preset, out):
     return out
 
 
-def run_engine(cmd, threads):
-    """Run the engine, forwarding SIGINT/SIGTERM so that it checkpoints; return its exit code."""
+def run_engine(cmd, threads, heartbeat=None, every_s=60.0):
+    """Run the engine, forwarding SIGINT/SIGTERM so that it checkpoints; return its exit code.
+    heartbeat() is called every every_s seconds while it runs, so that a session killed with
+    the engine (SIGKILL, a lost node) still leaves its wall time up to the last call."""
     env = dict(os.environ)
     env["OMP_NUM_THREADS"] = str(threads)
     proc = subprocess.Popen(cmd, env=env)
@@ -133,8 +135,10 @@ def run_engine(cmd, threads):
     try:
         while True:
             try:
-                code = proc.wait()
+                code = proc.wait(timeout=every_s if heartbeat else None)
                 break
+            except subprocess.TimeoutExpired:
+                heartbeat()
             except InterruptedError:
                 continue
     finally:
@@ -228,9 +232,15 @@ def main():
         # leaves a directory the next call recognises as this workflow's and resumes
         write_json_atomically(record_path, record)
         t0 = time.monotonic()
-        code = run_engine(cmd, a.threads)
+
+        def heartbeat():
+            session["wall_seconds_so_far"] = round(time.monotonic() - t0, 1)
+            write_json_atomically(record_path, record)
+
+        code = run_engine(cmd, a.threads, heartbeat)
         wall = time.monotonic() - t0
         summary = read_json(summary_path)
+        session.pop("wall_seconds_so_far", None)
         session.update({"wall_seconds": round(wall, 3), "exit_code": code,
                         "time_s_reached": summary.get("time_s") if summary else None})
         write_json_atomically(record_path, record)
