@@ -113,7 +113,7 @@ HF_INLINE void integrate_flat(const IntegratorArrays& r, std::size_t m, double d
 }
 
 // kSimdWalls: the wall contacts through the AVX-512 wall kernel (wall_avx512.hpp) where it
-// applies (one material, an explicit integrator); the caller is compiled for AVX-512.
+// applies (one material); the caller is compiled for AVX-512.
 template <class Law, Integrator kInt, class Mat, bool kSimdWalls = false>
 HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
                                 WallContacts& W, const Mat& mat, double dt, Vec3 g, int L,
@@ -137,9 +137,15 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
       D[k] = D[k] + D[n + k];
       D[n + k] = Sym3{};
     }
-    for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
-      wall_contact<Law, Mat, true>(P, walls, W, mat, dt, c, P.force[W.grain[c]],
-                                   P.torque[W.grain[c]], &D[W.grain[c]]);
+#if defined(__x86_64__) && defined(__GNUC__)
+    if constexpr (kSimdWalls && std::is_same_v<Mat, UniformMaterial>)
+      avx512::wall_range<Law, true>(P, walls, W, mat, dt, W.layer_begin[L], W.layer_begin[L + 1],
+                                    D);
+    else
+#endif
+      for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
+        wall_contact<Law, Mat, true>(P, walls, W, mat, dt, c, P.force[W.grain[c]],
+                                     P.torque[W.grain[c]], &D[W.grain[c]]);
     profile_mark(prof, StepProfile::kWalls, t);
     for (std::size_t k = k0; k < k1; ++k) {
       a_new[k - k0] = solve_shifted(D[k], 0.5 * dt * P.inv_mass[k], P.inv_mass[k] * P.force[k] + g);

@@ -6,7 +6,10 @@
 // the same order and nothing is fused, so the result is bit-identical to wall_contact();
 // tests/test_engine.cpp (EngineIsa) checks it on a hopper with its cone and plug. Lanes whose wall
 // is not the scene's one cone (a plane, a second cone, a disabled wall) take the scalar gap.
-// One-material scenes and the explicit integrators only; the rest stays scalar.
+// One-material scenes only. With kJac (the implicit-damping integrator) each lane's normal force
+// takes the cell's damping coefficient (HertzNormal::cell_damping, the same operations as the
+// pair kernel's) and its block c n n^T goes into the grain's damping sum, as wall_contact() with
+// kJacobian does.
 #pragma once
 
 #if defined(__x86_64__) && defined(__GNUC__)
@@ -71,12 +74,14 @@ HF_TARGET_AVX512 HF_INLINE void cone_gap8(const ConeGapConsts& c, const V3& x, _
 }
 
 // The wall contacts [c0, c1) (one layer's, in candidate order): their forces and torques taken
-// from P.force and P.torque, and their histories updated, as wall_contact() does one by one.
-template <class Law>
+// from P.force and P.torque, and their histories updated, as wall_contact() does one by one;
+// with kJac their damping blocks added into D (indexed by grain).
+template <class Law, bool kJac = false>
 HF_TARGET_AVX512 void wall_range(ParticleArrays& P, const WallSet& walls, WallContacts& W,
                                  const UniformMaterial& mat, double dt, std::size_t c0,
-                                 std::size_t c1) {
+                                 std::size_t c1, Sym3* D = nullptr) {
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
+  constexpr bool kBlocks = kJac && kDamped;  // damping blocks to add
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
   const PairConsts k{mat.p.E_eff, mat.p.A,    mat.p.k_t, mat.p.gamma_t,
                      mat.p.mu_s,  mat.p.mu_d, dt,        -1.0 / mat.p.k_t};
@@ -140,9 +145,35 @@ HF_TARGET_AVX512 void wall_range(ParticleArrays& P, const WallSet& walls, WallCo
       vz = sub(vz, sub(mul(wx, ny), mul(wy, nx)));
     }
     const Vd<1> vn = dot3(vx, vy, vz, nx, ny, nz);
-    // HertzNormal::force with R_eff = r.
-    const Vd<1> s = mul(mul(set1<1>(k.E), sqrt(rv)), sqrt(xi));
-    const Vd<1> f = kDamped ? mul(s, add(xi, mul(set1<1>(k.A), bxor(vn, sign)))) : mul(s, xi);
+    // HertzNormal::force with R_eff = r: s = kE sqrt(xi), kE = E_eff sqrt(r).
+    const Vd<1> kE = mul(set1<1>(k.E), sqrt(rv)), rx = sqrt(xi);
+    const Vd<1> s = mul(kE, rx);
+    const Vd<1> xi_dot = bxor(vn, sign);
+    Vd<1> f;
+    Vd<1> cd = set1<1>(0.0);
+    if constexpr (kBlocks) {
+      // contact_force_implicit: the cell's damping coefficient (HertzNormal::cell_damping, the
+      // same operations as in the pair kernel), with inv_meff = 1 / m of the grain.
+      const Mk<1> fresh = state_is<1>(touching, kApart);
+      const Vd<1> zero = set1<1>(0.0);
+      const Vd<1> gg = mul(set1<1>((2.0 / 3.0) * k.A), kE);
+      const Vd<1> hdt = set1<1>(0.5 * k.dt);
+      const Vd<1> lo = sub(xi, mul(hdt, xi_dot));
+      const Mk<1> lo_in = mandn(cmp<_CMP_GT_OQ>(lo, zero), fresh);
+      const Vd<1> b = maskz(lo_in, sqrt(lo));
+      const Vd<1> root_floor = max(rx, b);
+      const Vd<1> fel = mul(s, xi);
+      const Vd<1> inv_meff = one(load8_at(P.inv_mass.data(), idx));
+      const Vd<1> c1 = cell_secant(gg, root_floor, lo, add(xi, mul(hdt, xi_dot)), b, lo_in);
+      const Vd<1> f1 = add(fel, mul(c1, xi_dot));
+      const Vd<1> du = div(mul(mul(set1<1>(k.dt), f1), inv_meff),
+                           add(set1<1>(1.0), mul(mul(hdt, c1), inv_meff)));
+      const Vd<1> u1 = blend(cmp<_CMP_GT_OQ>(f1, zero), xi_dot, sub(xi_dot, du));
+      cd = cell_secant(gg, root_floor, lo, add(xi, mul(hdt, u1)), b, lo_in);
+      f = add(fel, mul(cd, xi_dot));
+    } else {
+      f = kDamped ? mul(s, add(xi, mul(set1<1>(k.A), xi_dot))) : mul(s, xi);
+    }
     const Vd<1> fn = max(f, set1<1>(0.0));
     Vd<1> Fx = mul(fn, nx), Fy = mul(fn, ny), Fz = mul(fn, nz);
     Vd<1> Tx, Ty, Tz;
@@ -162,7 +193,27 @@ HF_TARGET_AVX512 void wall_range(ParticleArrays& P, const WallSet& walls, WallCo
     __m256d Fr[8], Tr[8];
     rows8(Fx.v[0], Fy.v[0], Fz.v[0], Fr);
     if constexpr (kFriction) rows8(Tx.v[0], Ty.v[0], Tz.v[0], Tr);
+    // The damping blocks of the lanes whose clamped force is positive: add_outer(D, c, n)'s
+    // products, as rows (xx, yy, zz, xy, xz, yz, 0, 0) added into the padded Sym3 sums.
+    __m512d Dr[kBlocks ? 8 : 1];
+    __mmask8 blocks = 0;
+    if constexpr (kBlocks) {
+      blocks = on.m[0] & _mm512_cmp_pd_mask(fn.v[0], _mm512_setzero_pd(), _CMP_GT_OQ);
+      const __m512d cx = _mm512_mul_pd(cd.v[0], nx.v[0]), cy = _mm512_mul_pd(cd.v[0], ny.v[0]),
+                    cz = _mm512_mul_pd(cd.v[0], nz.v[0]);
+      const __m512d comp[8] = {_mm512_mul_pd(cx, nx.v[0]), _mm512_mul_pd(cy, ny.v[0]),
+                               _mm512_mul_pd(cz, nz.v[0]), _mm512_mul_pd(cx, ny.v[0]),
+                               _mm512_mul_pd(cx, nz.v[0]), _mm512_mul_pd(cy, nz.v[0]),
+                               _mm512_setzero_pd(),        _mm512_setzero_pd()};
+      transpose8x8(comp, Dr);
+    }
     for (int l = 0; l < 8; ++l) {
+      if constexpr (kBlocks) {
+        if (blocks >> l & 1) {
+          double* pd = &D[idx[l]].xx;
+          _mm512_store_pd(pd, _mm512_add_pd(_mm512_load_pd(pd), Dr[l]));
+        }
+      }
       if (!(on.m[0] >> l & 1)) continue;
       double* pf = &P.force[idx[l]].x;
       _mm256_mask_storeu_pd(pf, 0x7, _mm256_sub_pd(_mm256_maskz_loadu_pd(0x7, pf), Fr[l]));
@@ -172,8 +223,14 @@ HF_TARGET_AVX512 void wall_range(ParticleArrays& P, const WallSet& walls, WallCo
       }
     }
   }
-  for (; c < c1; ++c)
-    wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);
+  for (; c < c1; ++c) {
+    const std::uint32_t g = W.grain[c];
+    if constexpr (kJac)
+      wall_contact<Law, UniformMaterial, true>(P, walls, W, mat, dt, c, P.force[g], P.torque[g],
+                                               &D[g]);
+    else
+      wall_contact<Law>(P, walls, W, mat, dt, c, P.force[g], P.torque[g]);
+  }
 }
 
 }  // namespace hf::avx512

@@ -564,8 +564,9 @@ TEST(EngineIsa, Avx512AgreesWithPortableToTheBitFrictionless) {
 // plug, with random motion, each a candidate of the cone and some also of the plug or of a
 // disabled plane, and random histories (apart, sticking, sliding). Forces, torques, springs and
 // states must agree to the bit. The candidates go in uneven ranges so that chunk tails are
-// covered too.
-template <class Law>
+// covered too. kJac: the implicit-damping integrator's wall contacts (at its step, 1e-5 s), whose
+// damping blocks must agree to the bit as well.
+template <class Law, bool kJac = false>
 void wall_kernel_agrees() {
 #if defined(__x86_64__) && defined(__GNUC__)
   if (detect_isa() != Isa::kAvx512) GTEST_SKIP() << "this CPU has no AVX-512";
@@ -603,21 +604,28 @@ void wall_kernel_agrees() {
     }
   }
   const UniformMaterial mat{paper_pair()};
-  const double dt = 1e-6;
+  const double dt = kJac ? 1e-5 : 1e-6;
   ParticleArrays A = P, B = P;
   WallContacts WA = W, WB = W;
-  for (std::size_t c = 0; c < WA.size(); ++c)
-    wall_contact<Law>(A, walls, WA, mat, dt, c, A.force[WA.grain[c]], A.torque[WA.grain[c]]);
+  std::vector<Sym3> DA(P.size()), DB(P.size());
+  for (std::size_t c = 0; c < WA.size(); ++c) {
+    const std::uint32_t k = WA.grain[c];
+    if constexpr (kJac)
+      wall_contact<Law, UniformMaterial, true>(A, walls, WA, mat, dt, c, A.force[k], A.torque[k],
+                                               &DA[k]);
+    else
+      wall_contact<Law>(A, walls, WA, mat, dt, c, A.force[k], A.torque[k]);
+  }
   std::size_t c0 = 0;
   for (std::size_t len : {5u, 8u, 13u, 64u, 77u, 200u}) {
     const std::size_t stop = len < 200 ? c0 + WB.size() / 10 : WB.size();
     while (c0 + len + 1 <= WB.size() && c0 < stop) {
-      avx512::wall_range<Law>(B, walls, WB, mat, dt, c0, c0 + len);
-      avx512::wall_range<Law>(B, walls, WB, mat, dt, c0 + len, c0 + len + 1);
+      avx512::wall_range<Law, kJac>(B, walls, WB, mat, dt, c0, c0 + len, DB.data());
+      avx512::wall_range<Law, kJac>(B, walls, WB, mat, dt, c0 + len, c0 + len + 1, DB.data());
       c0 += len + 1;
     }
   }
-  avx512::wall_range<Law>(B, walls, WB, mat, dt, c0, WB.size());
+  avx512::wall_range<Law, kJac>(B, walls, WB, mat, dt, c0, WB.size(), DB.data());
   std::size_t touching = 0, sliding = 0, plug = 0;
   for (std::size_t c = 0; c < WA.size(); ++c) {
     touching += WA.touching[c] != kApart;
@@ -639,6 +647,14 @@ void wall_kernel_agrees() {
   EXPECT_TRUE(same(A.torque, B.torque));
   EXPECT_TRUE(same(WA.zeta, WB.zeta));
   EXPECT_TRUE(WA.touching == WB.touching);
+  EXPECT_EQ(std::memcmp(DA.data(), DB.data(), DA.size() * sizeof(Sym3)), 0);
+  std::size_t blocks = 0;
+  for (const Sym3& d : DA) blocks += d.xx + d.yy + d.zz > 0.0;
+  if (kJac && Law::NormalLaw::kHasDamping) {
+    EXPECT_GT(blocks, WA.size() / 10);  // the damping blocks are there to compare
+  } else {
+    EXPECT_EQ(blocks, 0u);
+  }
   double fmax = 0;
   for (const Vec3& f : A.force) fmax = std::max(fmax, norm(f));
   EXPECT_GT(fmax, 0.0);
@@ -654,6 +670,15 @@ TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitNoDamping) {
 }
 TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitFrictionless) {
   wall_kernel_agrees<ContactLaw<HertzNormal<true>, Frictionless>>();
+}
+TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitImplicitDamping) {
+  wall_kernel_agrees<PaperLaw, true>();
+}
+TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitImplicitDampingFrictionless) {
+  wall_kernel_agrees<ContactLaw<HertzNormal<true>, Frictionless>, true>();
+}
+TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitImplicitNoDamping) {
+  wall_kernel_agrees<ContactLaw<HertzNormal<false>, CundallStrack>, true>();
 }
 
 // max_k |a_k - b_k| / max_k |b_k|, matching by id.
