@@ -3,29 +3,33 @@
 # analysed; the workflow reads this file (config key t_end_file).
 # a45_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a45_D8R: W = 312.4 grains/s, 19994 grains in the hopper: 1 turnover needs t_end >= 64.99 s -> 65 s
-# a45_D12R: W = 1208.4 grains/s, 19981 grains in the hopper: 1 turnover needs t_end >= 17.53 s -> 18 s
-# a45_D16R: no analysed run with a discharge rate yet; keeps t_end 5.5
-# a45_D24R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a45_D12R: W = 1218.2 grains/s, 19981 grains in the hopper: 1 turnover needs t_end >= 17.40 s -> 17.5 s
+# a45_D16R: W = 2869.8 grains/s, 19962 grains in the hopper: 1 turnover needs t_end >= 7.96 s -> 8 s
+# a45_D24R: W = 8916.0 grains/s, 19902 grains in the hopper: 1 turnover needs t_end >= 3.23 s -> 5.5 s
 # a60_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
-# a60_D8R: W = 427.8 grains/s, 19992 grains in the hopper: 1 turnover needs t_end >= 47.74 s -> 48 s
+# a60_D8R: W = 424.9 grains/s, 19992 grains in the hopper: 1 turnover needs t_end >= 48.05 s -> 48.5 s
 # a60_D12R: W = 1554.7 grains/s, 19978 grains in the hopper: 1 turnover needs t_end >= 13.85 s -> 14 s
 # a60_D16R: W = 3563.7 grains/s, 19958 grains in the hopper: 1 turnover needs t_end >= 6.60 s -> 7 s
 # a60_D24R: W = 10750.7 grains/s, 19897 grains in the hopper: 1 turnover needs t_end >= 2.85 s -> 5.5 s
 # a75_D6R: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a75_D8R: W = 641.6 grains/s, 19991 grains in the hopper: 1 turnover needs t_end >= 32.16 s -> 32.5 s
 # a75_D12R: W = 2113.8 grains/s, 19976 grains in the hopper: 1 turnover needs t_end >= 10.45 s -> 10.5 s
-# a75_D16R: no analysed run with a discharge rate yet; keeps t_end 5.5
-# a75_D24R: no analysed run with a discharge rate yet; keeps t_end 5.5
+# a75_D16R: W = 4749.3 grains/s, 19956 grains in the hopper: 1 turnover needs t_end >= 5.20 s -> 5.5 s
+# a75_D24R: W = 13997.3 grains/s, 19891 grains in the hopper: 1 turnover needs t_end >= 2.42 s -> 5.5 s
 # a60_D8R_paper: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a60_D8R_reinsert_top: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a60_D8R_wall_E: no analysed run with a discharge rate yet; keeps t_end 5.5
 # a60_D8R_wall_mu_half: no analysed run with a discharge rate yet; keeps t_end 5.5
 t_end:
-  a45_D12R: 18.0
+  a45_D12R: 17.5
+  a45_D16R: 8.0
+  a45_D24R: 5.5
   a45_D8R: 65.0
   a60_D12R: 14.0
   a60_D16R: 7.0
   a60_D24R: 5.5
-  a60_D8R: 48.0
+  a60_D8R: 48.5
   a75_D12R: 10.5
+  a75_D16R: 5.5
+  a75_D24R: 5.5
   a75_D8R: 32.5
