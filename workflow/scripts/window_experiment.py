@@ -69,6 +69,23 @@ def figure(dirs, t0, out_md):
     return path
 
 
+def landscape(dirs, out_md):
+    """paper_figures.py's landscape (alpha = 60, D = 8R, 16R, 24R) from the other window's fields."""
+    import shutil
+    import tempfile
+    import paper_figures as PF
+    runs = {}
+    for run, (_, other_dir, _, _) in dirs.items():
+        PF.load_run(run, other_dir, runs)
+    with tempfile.TemporaryDirectory() as tmp:
+        made = PF.landscape(runs, tmp)
+        if not made:
+            return None
+        path = os.path.splitext(out_md)[0] + "_landscape.png"
+        shutil.move(made, path)
+    return path
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--t-start", type=float, default=0.0)
@@ -117,7 +134,11 @@ def main():
                          f"{fmt_lmf(lmf_ends(d))} |")
         print(f"window_experiment: {run} done", file=sys.stderr)
     if dirs:
-        lines += ["", f"Figure: `{os.path.basename(figure(dirs, a.t_start, a.out))}`."]
+        lines += ["", f"Figures: `{os.path.basename(figure(dirs, a.t_start, a.out))}` (I_LMF)"]
+        land = landscape(dirs, a.out)
+        if land:
+            lines[-1] += f", `{os.path.basename(land)}` (the fields of alpha = 60, from t = {a.t_start:g} s)"
+        lines[-1] += "."
     tmp = a.out + ".tmp"
     with open(tmp, "w") as f:
         f.write("\n".join(lines) + "\n")
