@@ -225,11 +225,8 @@ HF_TARGET_AVX512 void wall_range(ParticleArrays& P, const WallSet& walls, WallCo
   }
   for (; c < c1; ++c) {
     const std::uint32_t g = W.grain[c];
-    if constexpr (kJac)
-      wall_contact<Law, UniformMaterial, true>(P, walls, W, mat, dt, c, P.force[g], P.torque[g],
-                                               &D[g]);
-    else
-      wall_contact<Law>(P, walls, W, mat, dt, c, P.force[g], P.torque[g]);
+    wall_contact<Law, UniformMaterial, kJac>(P, walls, W, mat, dt, c, P.force[g], P.torque[g],
+                                             kJac ? D + g : nullptr);
   }
 }
 

@@ -610,11 +610,8 @@ void wall_kernel_agrees() {
   std::vector<Sym3> DA(P.size()), DB(P.size());
   for (std::size_t c = 0; c < WA.size(); ++c) {
     const std::uint32_t k = WA.grain[c];
-    if constexpr (kJac)
-      wall_contact<Law, UniformMaterial, true>(A, walls, WA, mat, dt, c, A.force[k], A.torque[k],
-                                               &DA[k]);
-    else
-      wall_contact<Law>(A, walls, WA, mat, dt, c, A.force[k], A.torque[k]);
+    wall_contact<Law, UniformMaterial, kJac>(A, walls, WA, mat, dt, c, A.force[k], A.torque[k],
+                                             &DA[k]);
   }
   std::size_t c0 = 0;
   for (std::size_t len : {5u, 8u, 13u, 64u, 77u, 200u}) {

@@ -83,24 +83,36 @@ def forcing(s):
     return ("yes" if f else "no") + " / " + (", ".join(others) if others else "none")
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+def common_args(ap, work, out):
+    """The options this script and window_experiment.py share."""
     ap.add_argument("--engine", default="build/hopperflow")
     ap.add_argument("--results", default="results")
-    ap.add_argument("--work", default=os.path.join("results", "stationarity"))
-    ap.add_argument("--out", default=os.path.join("docs", "paper", "stationarity.md"))
+    ap.add_argument("--work", default=os.path.join("results", work))
+    ap.add_argument("--out", default=os.path.join("docs", "paper", out))
     ap.add_argument("runs", nargs="*", help="runs (<case>__<preset>); default: every analysed run")
-    a = ap.parse_args()
-    base = os.path.join(a.results, "runs")
-    runs = a.runs or sorted(d for d in os.listdir(base)
-                            if "__" in d and os.path.isfile(os.path.join(base, d, "analysis",
-                                                                         "summary.json")))
-    rows = []
+
+
+def run_dirs(results, runs, who):
+    """(name, directory) of the runs asked for, else of every analysed run, that have their
+    snapshots (a window can only be analysed again from them)."""
+    base = os.path.join(results, "runs")
+    runs = runs or sorted(d for d in os.listdir(base)
+                          if "__" in d and os.path.isfile(os.path.join(base, d, "analysis",
+                                                                       "summary.json")))
     for run in runs:
         rd = os.path.join(base, run)
-        if not os.path.isdir(os.path.join(rd, "snapshots")):
-            print(f"stationarity: {run} has no snapshots; skipped", file=sys.stderr)
-            continue
+        if os.path.isdir(os.path.join(rd, "snapshots")):
+            yield run, rd
+        else:
+            print(f"{who}: {run} has no snapshots; skipped", file=sys.stderr)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    common_args(ap, "stationarity", "stationarity.md")
+    a = ap.parse_args()
+    rows = []
+    for run, rd in run_dirs(a.results, a.runs, "stationarity"):
         whole = read_json(os.path.join(rd, "analysis", "summary.json"))
         st = whole["steady_state"]
         t0, t1 = st["t_start_s"], st["t_end_s"]

@@ -89,16 +89,8 @@ def landscape(dirs, out_md):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--t-start", type=float, default=0.0)
-    ap.add_argument("--engine", default="build/hopperflow")
-    ap.add_argument("--results", default="results")
-    ap.add_argument("--work", default=os.path.join("results", "window_experiment"))
-    ap.add_argument("--out", default=os.path.join("docs", "paper", "window_whole.md"))
-    ap.add_argument("runs", nargs="*", help="runs (<case>__<preset>); default: every analysed run")
+    S.common_args(ap, "window_experiment", "window_whole.md")
     a = ap.parse_args()
-    base = os.path.join(a.results, "runs")
-    runs = a.runs or sorted(d for d in os.listdir(base)
-                            if "__" in d and os.path.isfile(os.path.join(base, d, "analysis",
-                                                                         "summary.json")))
     lines = [
         f"# The paper's averaging window: from t = {a.t_start:g} s against the steady window",
         "",
@@ -113,11 +105,7 @@ def main():
         "|---|---|---|---|---|---|",
     ]
     dirs = {}
-    for run in runs:
-        rd = os.path.join(base, run)
-        if not os.path.isdir(os.path.join(rd, "snapshots")):
-            print(f"window_experiment: {run} has no snapshots; skipped", file=sys.stderr)
-            continue
+    for run, rd in S.run_dirs(a.results, a.runs, "window_experiment"):
         steady_dir = os.path.join(rd, "analysis")
         steady = S.read_json(os.path.join(steady_dir, "summary.json"))
         st = steady["steady_state"]
