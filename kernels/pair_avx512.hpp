@@ -74,7 +74,8 @@ HF_TARGET_AVX512 HF_INLINE __m512d load8(const double* base, const Pair* pp) {
   return _mm512_setr_pd(at(base, pp, 0), at(base, pp, 1), at(base, pp, 2), at(base, pp, 3),
                         at(base, pp, 4), at(base, pp, 5), at(base, pp, 6), at(base, pp, 7));
 }
-// The springs of 8 consecutive pairs (24 doubles in memory) as x, y, z registers, and back.
+// 8 consecutive Vec3 (24 doubles in memory: the springs of 8 pairs, or 8 grains) as x, y, z
+// registers, and back.
 HF_TARGET_AVX512 HF_INLINE V3 load_springs(const Vec3* z) {
   const double* b = &z->x;
   const __m512d l0 = _mm512_loadu_pd(b), l1 = _mm512_loadu_pd(b + 8), l2 = _mm512_loadu_pd(b + 16);
@@ -179,6 +180,57 @@ template <bool kSideI, int G>
 HF_TARGET_AVX512 HF_INLINE Vd<G> load(const double* base, const Pair* pp) {
   Vd<G> r;
   for (int g = 0; g < G; ++g) r.v[g] = load8<kSideI>(base, pp + 8 * g);
+  return r;
+}
+
+// The lower grains of a group of 8 pairs are non-decreasing (the list is sorted by i), about
+// four pairs per grain. When they span fewer than 8 grains, the 8 consecutive grains from the
+// first are loaded as whole vectors and each lane picks its own with a permutation: 3 loads
+// instead of 8 per vector field, the same values, so the same bits.
+template <int G>
+struct ISpan {
+  __m512i lane[G];  // i - i0 of each lane, in its low bits
+  std::uint32_t i0[G];
+  bool ok[G];
+};
+template <int G>
+HF_TARGET_AVX512 HF_INLINE ISpan<G> i_span(const Pair* pp, std::size_t n) {
+  ISpan<G> s;
+  for (int g = 0; g < G; ++g) {
+    const Pair* q = pp + 8 * g;
+    s.i0[g] = q[0].i;
+    s.ok[g] = q[7].i - q[0].i < 8 && std::size_t{q[0].i} + 8 <= n;
+    // Pair is {i, j}: the low 32 bits of each 64-bit element are its i.
+    const __m512i ij = _mm512_loadu_si512(q);
+    s.lane[g] = _mm512_sub_epi64(_mm512_and_si512(ij, _mm512_set1_epi64(0xffffffff)),
+                                 _mm512_set1_epi64(q[0].i));
+  }
+  return s;
+}
+template <int G>
+HF_TARGET_AVX512 HF_INLINE V3G<G> load_i(const Vec3* base, const Pair* pp, const ISpan<G>& s) {
+  V3G<G> r;
+  for (int g = 0; g < G; ++g) {
+    V3 q;
+    if (s.ok[g]) {
+      const V3 c = load_springs(base + s.i0[g]);  // x, y, z of grains i0 .. i0 + 7
+      q = {_mm512_permutexvar_pd(s.lane[g], c.x), _mm512_permutexvar_pd(s.lane[g], c.y),
+           _mm512_permutexvar_pd(s.lane[g], c.z)};
+    } else {
+      q = load8<true>(base, pp + 8 * g);
+    }
+    r.x.v[g] = q.x;
+    r.y.v[g] = q.y;
+    r.z.v[g] = q.z;
+  }
+  return r;
+}
+template <int G>
+HF_TARGET_AVX512 HF_INLINE Vd<G> load_i(const double* base, const Pair* pp, const ISpan<G>& s) {
+  Vd<G> r;
+  for (int g = 0; g < G; ++g)
+    r.v[g] = s.ok[g] ? _mm512_permutexvar_pd(s.lane[g], _mm512_loadu_pd(base + s.i0[g]))
+                     : load8<true>(base, pp + 8 * g);
   return r;
 }
 
@@ -378,10 +430,11 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   constexpr int kN = 8 * G;
   const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
-  const V3G<G> xa = load<true, G>(P.pos.data(), pp), xb = load<false, G>(P.pos.data(), pp);
+  const ISpan<G> is = i_span<G>(pp, P.size());
+  const V3G<G> xa = load_i<G>(P.pos.data(), pp, is), xb = load<false, G>(P.pos.data(), pp);
   const Vd<G> dxx = sub(xb.x, xa.x), dxy = sub(xb.y, xa.y), dxz = sub(xb.z, xa.z);
   const Vd<G> d2 = dot3(dxx, dxy, dxz, dxx, dxy, dxz);
-  const Vd<G> ri = load<true, G>(P.radius.data(), pp), rj = load<false, G>(P.radius.data(), pp);
+  const Vd<G> ri = load_i<G>(P.radius.data(), pp, is), rj = load<false, G>(P.radius.data(), pp);
   const Vd<G> rsum = add(ri, rj);
   // In contact unless d2 >= rsum^2 (a NaN counts as in contact, as in pair_one).
   const Mk<G> on = cmp<_CMP_NGE_UQ>(d2, mul(rsum, rsum));
@@ -404,10 +457,10 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   const Vd<G> xi = sub(rsum, d);
   const Vd<G> half = set1<G>(0.5);
   const Vd<G> ai = sub(ri, mul(half, xi)), aj = sub(rj, mul(half, xi));
-  const V3G<G> va = load<true, G>(P.vel.data(), pp), vb = load<false, G>(P.vel.data(), pp);
+  const V3G<G> va = load_i<G>(P.vel.data(), pp, is), vb = load<false, G>(P.vel.data(), pp);
   Vd<G> vx = sub(vb.x, va.x), vy = sub(vb.y, va.y), vz = sub(vb.z, va.z);
   if constexpr (kFriction) {
-    const V3G<G> wa = load<true, G>(P.omega.data(), pp), wb = load<false, G>(P.omega.data(), pp);
+    const V3G<G> wa = load_i<G>(P.omega.data(), pp, is), wb = load<false, G>(P.omega.data(), pp);
     const Vd<G> wx = add(mul(ai, wa.x), mul(aj, wb.x));
     const Vd<G> wy = add(mul(ai, wa.y), mul(aj, wb.y));
     const Vd<G> wz = add(mul(ai, wa.z), mul(aj, wb.z));
@@ -436,7 +489,7 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
     const Vd<G> root_floor = max(rx, b);
     const Vd<G> fel = mul(s, xi);
     const Vd<G> inv_meff =
-        add(load<true, G>(P.inv_mass.data(), pp), load<false, G>(P.inv_mass.data(), pp));
+        add(load_i<G>(P.inv_mass.data(), pp, is), load<false, G>(P.inv_mass.data(), pp));
     const Vd<G> hi0 = add(xi, mul(hdt, xi_dot));
     const Vd<G> c1 = cell_secant(gg, root_floor, lo, hi0, b, lo_in);
     const Vd<G> f1 = add(fel, mul(c1, xi_dot));
@@ -461,8 +514,8 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
     Mk<G> pos = cmp<_CMP_GT_OQ>(fn, zero);
     for (int g = 0; g < G; ++g) pos.m[g] &= on.m[g];
     const Vd<G> one = set1<G>(1.0);
-    const Vd<G> mi = load<true, G>(P.mass.data(), pp), mj = load<false, G>(P.mass.data(), pp);
-    const Vd<G> imi = load<true, G>(P.inv_mass.data(), pp),
+    const Vd<G> mi = load_i<G>(P.mass.data(), pp, is), mj = load<false, G>(P.mass.data(), pp);
+    const Vd<G> imi = load_i<G>(P.inv_mass.data(), pp, is),
                 imj = load<false, G>(P.inv_mass.data(), pp);
     const Vd<G> cw[2] = {mul(cd, add(one, mul(mi, imj))), mul(cd, add(one, mul(mj, imi)))};
     for (int side = 0; side < 2; ++side) {
