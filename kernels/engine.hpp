@@ -51,14 +51,14 @@ inline Isa detect_isa() {
 
 template <class Law, class Mat>
 void pair_block_generic(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt, int b) {
-  pair_block_chunked<Law>(P, nl, mat, dt, b);
+  pair_block_chunked<Law>(P, nl, grain_policy(mat), dt, b);
 }
 #if defined(__x86_64__) && defined(__GNUC__)
 template <class Law, class Mat, bool kJac = false>
 HF_TARGET_AVX512 void pair_block_avx512(ParticleArrays& P, NeighborList& nl, const Mat& mat,
                                         double dt, int b) {
-  if constexpr (std::is_same_v<Mat, UniformMaterial>)
-    avx512::pair_block<Law, kJac>(P, nl, mat, dt, b);
+  if constexpr (std::is_same_v<Mat, UniformMaterial> || std::is_same_v<Mat, GrainsUniform>)
+    avx512::pair_block<Law, kJac>(P, nl, grain_policy(mat), dt, b);
   else if constexpr (kJac)
     pair_block_jacobian<Law>(P, nl, mat, dt, b);
   else
@@ -91,6 +91,9 @@ struct EngineSettings {
   bool normal_damping = true;  // the A term of the normal force
   bool friction = true;        // tangential force, torques and rotation
   Isa isa = detect_isa();      // instruction set of the pair kernel (same results either way)
+  // Grains all of one material but walls of others: the one-material pair kernels (same
+  // results either way; false takes the general table, for the tests that show it).
+  bool uniform_grain_kernels = true;
 };
 
 // Thrown when the state stops being physical (NaN, or overlaps beyond what Hertz contact at this
@@ -157,7 +160,11 @@ class Engine {
   }
 
   // Forces the next step to rebuild (after grains were moved or added by hand).
-  void invalidate_neighbors() { neighbors.invalidate(); }
+  // Also picks the step again: the grains' materials decide between the kernels.
+  void invalidate_neighbors() {
+    neighbors.invalidate();
+    select_step();
+  }
 
   // Ends every contact history of the flagged grains (indexed by storage order) and forces a
   // rebuild: for grains moved by hand.
@@ -233,6 +240,7 @@ class Engine {
     std::vector<Vec3> a_new, w_new;
   };
   std::vector<LayerScratch> scratch_;
+  std::uint8_t grain_material_ = 0;  // every grain's, when GrainsUniform is chosen
   long planned_for_ = -1;  // the list build (neighbors.rebuilds) the schedule was planned for
 
   template <class Law, class Mat>
@@ -246,6 +254,8 @@ class Engine {
   Mat material_policy() const {
     if constexpr (std::is_same_v<Mat, UniformMaterial>)
       return UniformMaterial{params.get(0, 0)};
+    else if constexpr (std::is_same_v<Mat, GrainsUniform>)
+      return GrainsUniform{params.get(grain_material_, grain_material_), &params};
     else
       return MaterialTable{&params};
   }
@@ -384,9 +394,17 @@ class Engine {
 
   template <class Law>
   void select_for_law() {
+    const auto& m = particles.material;
+    const bool one_grain_material =
+        settings.uniform_grain_kernels && !m.empty() &&
+        std::all_of(m.begin(), m.end(), [&](std::uint8_t x) { return x == m[0]; });
     if (params.materials() <= 1) {
       eval_forces_ = &eval_forces<Law, UniformMaterial>;
       run_fn_ = run_for<Law, UniformMaterial>(settings.integrator);
+    } else if (one_grain_material) {
+      grain_material_ = m[0];
+      eval_forces_ = &eval_forces<Law, GrainsUniform>;
+      run_fn_ = run_for<Law, GrainsUniform>(settings.integrator);
     } else {
       eval_forces_ = &eval_forces<Law, MaterialTable>;
       run_fn_ = run_for<Law, MaterialTable>(settings.integrator);

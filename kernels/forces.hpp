@@ -10,6 +10,7 @@
 #pragma once
 
 #include <cmath>
+#include <type_traits>
 
 #include "contact_law.hpp"
 #include "neighbor.hpp"
@@ -23,6 +24,22 @@ struct UniformMaterial {
   PairParams p;
   const PairParams& pair(std::uint8_t, std::uint8_t) const { return p; }
 };
+// Every grain of one material, walls of others (a wall-friction or wall-stiffness study): the
+// grain-grain pairs take the constant `p`, as UniformMaterial does, so they can use the same
+// kernels; wall contacts look theirs up.
+struct GrainsUniform {
+  PairParams p;  // t->get(m, m) for the grains' material m
+  const ParamTable* t;
+  const PairParams& pair(std::uint8_t a, std::uint8_t b) const { return t->get(a, b); }
+};
+// The policy the grain-grain kernels take: the constant for uniform grains.
+template <class Mat>
+HF_INLINE auto grain_policy(const Mat& mat) {
+  if constexpr (std::is_same_v<Mat, GrainsUniform>)
+    return UniformMaterial{mat.p};
+  else
+    return mat;
+}
 // Several materials: the dense table.
 struct MaterialTable {
   const ParamTable* t;

@@ -542,6 +542,61 @@ void isa_agree(bool friction, bool damping, Integrator integ = Integrator::kGear
   expect_same_state(a, b);
 }
 
+// Grains of one material, walls of another (E_eff and friction halved, as in the wall
+// experiments of the paper study): the one-material pair kernels with the walls looked up
+// (GrainsUniform, default ISA, 2 threads) against the general table on the portable kernels
+// (1 thread), to the bit. The wall contacts must matter: the same run with the grains' own
+// wall material must end elsewhere.
+void wall_material_agree(Integrator integ) {
+  const auto make = [&](bool other_walls) {
+    Engine e = hopper_engine(integ);
+    ParamTable t(2);
+    PairParams w = paper_pair();
+    w.E_eff *= 0.5;
+    w.mu_s *= 0.5;
+    w.mu_d *= 0.5;
+    t.set(0, 0, paper_pair());
+    t.set(0, 1, other_walls ? w : paper_pair());
+    t.set(1, 1, w);
+    e.params = t;
+    for (auto& c : e.walls.cones) c.material = 1;
+    for (auto& pl : e.walls.planes) pl.material = 1;
+    if (integ == Integrator::kImplicitDamping) e.settings.dt = 1e-5;
+    e.settings.skin = 0.05 * kR;
+    return e;
+  };
+  Engine a = make(true), b = make(true), c = make(false);
+  a.settings.isa = Isa::kGeneric;
+  a.settings.uniform_grain_kernels = false;
+  {
+    OmpThreads one(1);
+    a.init();
+    a.run(400);
+    c.init();
+    c.run(400);
+  }
+  {
+    OmpThreads two(2);
+    b.init();
+    b.run(400);
+  }
+  EXPECT_GE(a.neighbors.rebuilds, 3);
+  EXPECT_GT(a.wall_contacts.active(), 10u);
+  expect_same_state(a, b);
+  double moved = 0;
+  for (std::size_t k = 0; k < a.particles.size(); ++k)
+    moved = std::max(moved, norm(a.particles.pos[k] - c.particles.pos[k]));
+  std::printf("[ measured ] wall material: %zu wall contacts, largest shift from it %.3g m\n",
+              a.wall_contacts.active(), moved);
+  EXPECT_GT(moved, 1e-9);
+}
+TEST(EngineIsa, WallMaterialOneGrainMaterialAgreesWithTableToTheBit) {
+  wall_material_agree(Integrator::kGear);
+}
+TEST(EngineIsa, WallMaterialOneGrainMaterialAgreesWithTableToTheBitImplicitDamping) {
+  wall_material_agree(Integrator::kImplicitDamping);
+}
+
 TEST(EngineIsa, Avx512AgreesWithPortableToTheBitPaperLaw) {
   isa_agree(true, true);
 }
