@@ -75,6 +75,9 @@ cases:
      label: "a60_D8R, wall E_eff = E (fast)"}
   - {name: a60_D8R_wall_mu_half, scene: profiles/paper_variants/a60_D8R_wall_mu_half.toml,
      label: "a60_D8R, wall friction halved (fast)"}
+  # the fill experiment: the lattice at 4R instead of 3R (the paper: "typically 3R or 4R")
+  - {name: a60_D8R_fill_4R, scene: profiles/paper_variants/a60_D8R_fill_4R.toml,
+     label: "a60_D8R, fill at 4R (fast)"}
 
 # hopperflow compare over these groups of cases: results/compare/<group>/
 groups:
@@ -83,3 +86,4 @@ groups:
   a60_D8R_presets: [a60_D8R, a60_D8R_paper]
   a60_D8R_reinsertion: [a60_D8R, a60_D8R_reinsert_top]
   a60_D8R_wall: [a60_D8R, a60_D8R_wall_E, a60_D8R_wall_mu_half]
+  a60_D8R_fill: [a60_D8R, a60_D8R_fill_4R]
