@@ -160,11 +160,7 @@ class Engine {
   }
 
   // Forces the next step to rebuild (after grains were moved or added by hand).
-  // Also picks the step again: the grains' materials decide between the kernels.
-  void invalidate_neighbors() {
-    neighbors.invalidate();
-    select_step();
-  }
+  void invalidate_neighbors() { neighbors.invalidate(); }
 
   // Ends every contact history of the flagged grains (indexed by storage order) and forces a
   // rebuild: for grains moved by hand.
@@ -241,6 +237,7 @@ class Engine {
   };
   std::vector<LayerScratch> scratch_;
   std::uint8_t grain_material_ = 0;  // every grain's, when GrainsUniform is chosen
+  std::size_t grains_selected_ = 0;  // how many grains there were when the step was chosen
   long planned_for_ = -1;  // the list build (neighbors.rebuilds) the schedule was planned for
 
   template <class Law, class Mat>
@@ -311,6 +308,12 @@ class Engine {
     NeighborList& nl = e.neighbors;
     const double dt = e.settings.dt;
     const std::size_t n = P.size();
+    if constexpr (std::is_same_v<Mat, GrainsUniform>)
+      if (n != e.grains_selected_) {  // grains added since: they may be of another material
+        e.select_step();
+        e.run_fn_(e, nsteps);
+        return;
+      }
     const Mat mat = e.material_policy<Mat>();
     const bool have_ref = nl.ref_pos.size() == n;
     const double lim2 = 0.25 * nl.skin * nl.skin;
@@ -394,6 +397,7 @@ class Engine {
 
   template <class Law>
   void select_for_law() {
+    grains_selected_ = particles.size();
     const auto& m = particles.material;
     const bool one_grain_material =
         settings.uniform_grain_kernels && !m.empty() &&

@@ -583,12 +583,48 @@ void wall_material_agree(Integrator integ) {
   EXPECT_GE(a.neighbors.rebuilds, 3);
   EXPECT_GT(a.wall_contacts.active(), 10u);
   expect_same_state(a, b);
+  // The walls' material must matter: the same run with the grains' own wall parameters (c)
+  // ends elsewhere (compared by id: the storage orders differ).
+  std::vector<Vec3> pos_c(c.particles.size());
+  for (std::size_t k = 0; k < c.particles.size(); ++k)
+    pos_c[c.particles.id[k]] = c.particles.pos[k];
   double moved = 0;
   for (std::size_t k = 0; k < a.particles.size(); ++k)
-    moved = std::max(moved, norm(a.particles.pos[k] - c.particles.pos[k]));
+    moved = std::max(moved, norm(a.particles.pos[k] - pos_c[a.particles.id[k]]));
   std::printf("[ measured ] wall material: %zu wall contacts, largest shift from it %.3g m\n",
               a.wall_contacts.active(), moved);
   EXPECT_GT(moved, 1e-9);
+  // A grain of the walls' material dropped onto the top grain after the step was chosen: the
+  // engine must leave the one-material kernels (b), or it would give the new contact the grains'
+  // parameters; the table (a) has it right.
+  const double dt = a.settings.dt, v0 = 1.0;
+  const double t_run = 200 * dt;
+  for (Engine* e : {&a, &b}) {
+    const ParticleArrays& P = e->particles;
+    std::size_t top = 0;
+    for (std::size_t k = 1; k < P.size(); ++k)
+      if (P.pos[k].z > P.pos[top].z) top = k;
+    const Vec3 x = P.pos[top] + Vec3{0, 0, P.radius[top] + kR + 0.05 * v0 * t_run};
+    e->particles.add(static_cast<std::uint32_t>(P.size()), x, {0, 0, -v0}, {}, kR, kRho, 1);
+    e->invalidate_neighbors();
+  }
+  {
+    OmpThreads one(1);
+    a.run(200);
+  }
+  {
+    OmpThreads two(2);
+    b.run(200);
+  }
+  expect_same_state(a, b);
+  std::size_t added = 0;
+  for (std::size_t k = 0; k < a.particles.size(); ++k)
+    if (a.particles.material[k] == 1) added = k;
+  // Free fall would give v_z = -v0 - g t; the contact must have changed it.
+  const double free_vz = -v0 + a.settings.gravity.z * t_run;
+  std::printf("[ measured ] added grain: v_z %.4f m/s against %.4f in free fall\n",
+              a.particles.vel[added].z, free_vz);
+  EXPECT_GT(std::abs(a.particles.vel[added].z - free_vz), 0.05);
 }
 TEST(EngineIsa, WallMaterialOneGrainMaterialAgreesWithTableToTheBit) {
   wall_material_agree(Integrator::kGear);
