@@ -171,14 +171,25 @@ def profiles(rs, key, title, path):
     return path
 
 
+def clogged_s(d):
+    """Seconds of the window without any grain leaving (the analysis' interruptions), 0 if none."""
+    i = d.get("interruptions") or {}
+    return i.get("total_s", 0.0) if i.get("count", 0) > 0 else 0.0
+
+
 def beverloo_fit(rs):
-    """W = C rho_b sqrt(g) (D - k d)^(5/2) F(alpha): least squares in W with errors, for C, k."""
-    pts = []
+    """W = C rho_b sqrt(g) (D - k d)^(5/2) F(alpha): least squares in W with errors, for C, k.
+    Beverloo describes a continuous flow, so a case whose orifice clogged in its window is left
+    out (and named in the result)."""
+    pts, excluded = [], []
     for r in rs:
         s = r["summary"]
         d = s["discharge"]
         b = s["beverloo"]
         if not d.get("ok"):
+            continue
+        if clogged_s(d) > 0:
+            excluded.append(r["name"])
             continue
         pts.append((s["hopper"]["orifice_m"], b["d_m"], b["bulk_density_kg_m3"],
                     s["hopper"]["gravity_m_s2"], b["factor"], d["rate_kg_per_s"],
@@ -217,7 +228,7 @@ def beverloo_fit(rs):
     cov = np.linalg.inv(J.T @ J) * max(1.0, chi2 / dof)
     return {"C": float(C), "C_err": float(math.sqrt(cov[0, 0])), "k": float(k),
             "k_err": float(math.sqrt(cov[1, 1])), "chi2_per_dof": chi2 / dof, "cases": len(W),
-            "errors_scaled_by_sqrt_chi2_per_dof": chi2 / dof > 1}
+            "errors_scaled_by_sqrt_chi2_per_dof": chi2 / dof > 1, "excluded_clogged": excluded}
 
 
 def discharge(runs, out):
@@ -232,7 +243,11 @@ def discharge(runs, out):
         DR = np.array([r["DR"] for r in sel])
         W = np.array([r["summary"]["discharge"]["rate_grains_per_s"] for r in sel])
         E = np.array([r["summary"]["discharge"]["rate_grains_per_s_err"] for r in sel])
-        h = ax.errorbar(DR, W, yerr=E, fmt="o", label=f"alpha = {a}°")
+        flowing = np.array([clogged_s(r["summary"]["discharge"]) == 0 for r in sel])
+        h = ax.errorbar(DR[flowing], W[flowing], yerr=E[flowing], fmt="o", label=f"alpha = {a}°")
+        if not flowing.all():  # clogged in its window: open marker, not in the fit
+            ax.errorbar(DR[~flowing], W[~flowing], yerr=E[~flowing], fmt="o", mfc="none",
+                        color=h[0].get_color(), label=f"alpha = {a}°, clogged (not fitted)")
         fa = fits["all"]
         if fa:
             s0 = sel[0]["summary"]
@@ -266,6 +281,12 @@ def turnovers(d, st):
     return W * (st["t_end_s"] - st["t_start_s"]) / n
 
 
+def clog_note(x):
+    if not x["clogged_s"]:
+        return ""
+    return f" (clogged {x['clogged_s']:.2f} s of {x['t_end_s'] - x['t_start_s']:.2f})"
+
+
 def yes_no(v):
     return "-" if v is None else ("yes" if v else "no")
 
@@ -284,7 +305,7 @@ def table(runs, out):
             "I_MF": m.get("value"), "I_MF_err": m.get("error"), "regime": m.get("regime"),
             "I_LMF_min": lmf.get("min"), "I_LMF_max": lmf.get("max"),
             "rate_grains_per_s": d.get("rate_grains_per_s"),
-            "rate_err": d.get("rate_grains_per_s_err"),
+            "rate_err": d.get("rate_grains_per_s_err"), "clogged_s": clogged_s(d),
             "beverloo_ratio": s["beverloo"].get("measured_over_predicted"),
             "t_start_s": st.get("t_start_s"), "t_end_s": st.get("t_end_s"),
             "turnovers": turnovers(d, st),
@@ -306,7 +327,7 @@ def table(runs, out):
             f"| {x['case']} | {x['preset']} | {fmt(x['n_c'], x['n_c_err'])} | "
             f"{fmt(x['n_w'], x['n_w_err'])} | {fmt(x['I_MF'], x['I_MF_err'])} ({x['regime']}) | "
             f"{x['I_LMF_min']:.2f}-{x['I_LMF_max']:.2f} | {fmt(x['rate_grains_per_s'], x['rate_err'])}"
-            f" | {x['beverloo_ratio']:.2f} | {x['t_start_s']:.2f}-{x['t_end_s']:.2f} | "
+            f"{clog_note(x)} | {x['beverloo_ratio']:.2f} | {x['t_start_s']:.2f}-{x['t_end_s']:.2f} | "
             f"{x['turnovers']:.2f} | {yes_no(x['forcing_10hz'])} / {x['other_periodicities']} | "
             f"{wall} |")
     with open(os.path.join(out, "cases.md"), "w") as f:
