@@ -163,6 +163,11 @@ if(HOPPERFLOW_BUILD_TESTS)
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})
   add_test(NAME perfab_stats COMMAND ${HF_PYTHON3} ${HF_PERFAB_TEST}/test_perfab_stats.py)
   set_tests_properties(perfab_stats PROPERTIES LABELS perfab TIMEOUT 120)
+  # The study's Beverloo fit (workflow/scripts/paper_figures.py): C and k from exact rates, a
+  # clogged case left out.
+  add_test(NAME paper_figures_beverloo
+           COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_paper_figures.py)
+  set_tests_properties(paper_figures_beverloo PROPERTIES TIMEOUT 120)
   if(HOPPERFLOW_BUILD_BENCH)
     foreach(mode identical slowed)
       add_test(NAME perfab_e2e_${mode}
