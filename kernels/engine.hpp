@@ -399,13 +399,11 @@ class Engine {
   void select_for_law() {
     grains_selected_ = particles.size();
     const auto& m = particles.material;
-    const bool one_grain_material =
-        settings.uniform_grain_kernels && !m.empty() &&
-        std::all_of(m.begin(), m.end(), [&](std::uint8_t x) { return x == m[0]; });
     if (params.materials() <= 1) {
       eval_forces_ = &eval_forces<Law, UniformMaterial>;
       run_fn_ = run_for<Law, UniformMaterial>(settings.integrator);
-    } else if (one_grain_material) {
+    } else if (settings.uniform_grain_kernels && !m.empty() &&
+               std::all_of(m.begin(), m.end(), [&](std::uint8_t x) { return x == m[0]; })) {
       grain_material_ = m[0];
       eval_forces_ = &eval_forces<Law, GrainsUniform>;
       run_fn_ = run_for<Law, GrainsUniform>(settings.integrator);

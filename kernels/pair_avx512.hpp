@@ -76,7 +76,7 @@ HF_TARGET_AVX512 HF_INLINE __m512d load8(const double* base, const Pair* pp) {
 }
 // 8 consecutive Vec3 (24 doubles in memory: the springs of 8 pairs, or 8 grains) as x, y, z
 // registers, and back.
-HF_TARGET_AVX512 HF_INLINE V3 load_springs(const Vec3* z) {
+HF_TARGET_AVX512 HF_INLINE V3 load_vec3x8(const Vec3* z) {
   const double* b = &z->x;
   const __m512d l0 = _mm512_loadu_pd(b), l1 = _mm512_loadu_pd(b + 8), l2 = _mm512_loadu_pd(b + 16);
   const __m512d tx = _mm512_permutex2var_pd(l0, _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0), l1);
@@ -86,7 +86,7 @@ HF_TARGET_AVX512 HF_INLINE V3 load_springs(const Vec3* z) {
           _mm512_permutex2var_pd(ty, _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14), l2),
           _mm512_permutex2var_pd(tz, _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15), l2)};
 }
-HF_TARGET_AVX512 HF_INLINE void store_springs(Vec3* z, __m512d x, __m512d y, __m512d w) {
+HF_TARGET_AVX512 HF_INLINE void store_vec3x8(Vec3* z, __m512d x, __m512d y, __m512d w) {
   double* b = &z->x;
   const __m512d t0 = _mm512_permutex2var_pd(x, _mm512_setr_epi64(0, 8, 0, 1, 9, 0, 2, 10), y);
   const __m512d t1 = _mm512_permutex2var_pd(x, _mm512_setr_epi64(0, 3, 11, 0, 4, 12, 0, 5), y);
@@ -213,7 +213,7 @@ HF_TARGET_AVX512 HF_INLINE V3G<G> load_i(const Vec3* base, const Pair* pp, const
   for (int g = 0; g < G; ++g) {
     V3 q;
     if (s.ok[g]) {
-      const V3 c = load_springs(base + s.i0[g]);  // x, y, z of grains i0 .. i0 + 7
+      const V3 c = load_vec3x8(base + s.i0[g]);  // x, y, z of grains i0 .. i0 + 7
       q = {_mm512_permutexvar_pd(s.lane[g], c.x), _mm512_permutexvar_pd(s.lane[g], c.y),
            _mm512_permutexvar_pd(s.lane[g], c.z)};
     } else {
@@ -362,7 +362,7 @@ HF_TARGET_AVX512 HF_INLINE void cundall_strack(const PairConsts& k, const Vd<G>&
   const Vd<G> vtx = sub(vx, mul(vn, nx)), vty = sub(vy, mul(vn, ny)), vtz = sub(vz, mul(vn, nz));
   V3G<G> z0;
   for (int g = 0; g < G; ++g) {
-    const V3 q = load_springs(zeta + 8 * g);
+    const V3 q = load_vec3x8(zeta + 8 * g);
     z0.x.v[g] = q.x;
     z0.y.v[g] = q.y;
     z0.z.v[g] = q.z;
@@ -398,7 +398,7 @@ HF_TARGET_AVX512 HF_INLINE void cundall_strack(const PairConsts& k, const Vd<G>&
   // Histories: the new spring and state in contact, none apart.
   const Vd<G> ox = maskz(on, zx), oy = maskz(on, zy), oz = maskz(on, zz);
   for (int g = 0; g < G; ++g) {
-    store_springs(zeta + 8 * g, ox.v[g], oy.v[g], oz.v[g]);
+    store_vec3x8(zeta + 8 * g, ox.v[g], oy.v[g], oz.v[g]);
     const __m512i state = _mm512_maskz_mov_epi64(
         on.m[g], _mm512_mask_blend_epi64(stick.m[g], _mm512_set1_epi64(kSliding),
                                          _mm512_set1_epi64(kSticking)));

@@ -92,6 +92,15 @@ def common_args(ap, work, out):
     ap.add_argument("runs", nargs="*", help="runs (<case>__<preset>); default: every analysed run")
 
 
+def write_table(path, lines):
+    """The markdown table, committed by rename (a reader never sees half of it)."""
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    with open(path + ".tmp", "w") as f:
+        f.write("\n".join(lines) + "\n")
+    os.replace(path + ".tmp", path)
+    print("table:", path)
+
+
 def run_dirs(results, runs, who):
     """(name, directory) of the runs asked for, else of every analysed run, that have their
     snapshots (a window can only be analysed again from them)."""
@@ -148,12 +157,7 @@ def main():
                          f"{fmt(a1, e1)} | {fmt(a2, e2)} | {z} |")
             first = False
         lines.append(f"| | | FFTW | {forcing(whole)} | {forcing(h1)} | {forcing(h2)} | |")
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    tmp = a.out + ".tmp"
-    with open(tmp, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    os.replace(tmp, a.out)
-    print("table:", a.out)
+    write_table(a.out, lines)
 
 
 if __name__ == "__main__":

@@ -77,9 +77,9 @@ def main():
     base_summary = S.read_json(os.path.join(found[a.base], "analysis", "summary.json"))
     options = S.same_regions(base_summary.get("options") or {})
     dirs, res = {}, {}
+    os.makedirs(a.work, exist_ok=True)
     for run in runs:
         out = os.path.join(a.work, run)
-        os.makedirs(a.work, exist_ok=True)
         res[run] = S.analyse_half(a.engine, found[run], out, a.t_start, a.t_end, options)
         dirs[run] = out
         print(f"wall_experiment: {run} done", file=sys.stderr)
@@ -113,11 +113,7 @@ def main():
     out_png = os.path.splitext(a.out)[0] + ".png"
     figure(dirs, labels, out_png, a.t_start, a.t_end)
     lines += ["", f"Figure: `{os.path.basename(out_png)}`."]
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    with open(a.out + ".tmp", "w") as f:
-        f.write("\n".join(lines) + "\n")
-    os.replace(a.out + ".tmp", a.out)
-    print("table:", a.out)
+    S.write_table(a.out, lines)
 
 
 if __name__ == "__main__":

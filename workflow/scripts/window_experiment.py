@@ -127,11 +127,7 @@ def main():
         if land:
             lines[-1] += f", `{os.path.basename(land)}` (the fields of alpha = 60, from t = {a.t_start:g} s)"
         lines[-1] += "."
-    tmp = a.out + ".tmp"
-    with open(tmp, "w") as f:
-        f.write("\n".join(lines) + "\n")
-    os.replace(tmp, a.out)
-    print("table:", a.out)
+    S.write_table(a.out, lines)
 
 
 if __name__ == "__main__":
