@@ -97,10 +97,12 @@ fs::path write_file(const fs::path& p, const std::string& text) {
   return p;
 }
 
-// Every file and directory under `dir` (relative path -> bytes; directories end in '/').
+// Every file and directory under `dir` (relative path -> bytes; directories end in '/'), but
+// run.lock: it names whoever last locked the directory, a refused command included.
 std::map<std::string, std::string> tree(const fs::path& dir) {
   std::map<std::string, std::string> out;
   for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    if (e.path().filename() == "run.lock") continue;
     if (e.is_regular_file())
       out[fs::relative(e.path(), dir).string()] = slurp(e.path());
     else if (e.is_directory())
@@ -855,6 +857,45 @@ TEST(RunResume, UntilHalfThenResumeIsBitIdentical) {
   const Exit r = cli({"run", "--resume", b.string(), "--until", std::to_string(kHopperT), "-q"});
   ASSERT_TRUE(r.exited && r.code == 0) << r;
   expect_runs_identical(a, b);
+}
+
+// Two engines on one run directory interleave their rows (a restarted workflow whose old job
+// still ran did that). While another process holds the directory's lock (here this test, in the
+// child's place), a resume, a seal and a new run into it are refused with the holder's pid and
+// change nothing; once the lock is released the resume goes on to the straight run's bits.
+TEST(RunResume, LockedRunDirectoryIsRefusedUntilItsHolderEnds) {
+  const fs::path& a = straight_run();
+  const fs::path b = fresh("locked");
+  ASSERT_EQ(run_until(hopper_scene_file(), b, kHopperT / 2).code, 0);
+  const auto before = tree(b);
+  const std::string holder = "pid " + std::to_string(::getpid());
+  {
+    const hf::durable::DirLock held(b.string());
+    // In one process, a second lock on the directory is refused too (flock per open file).
+    EXPECT_THROW(hf::durable::DirLock{b.string()}, hf::durable::DirBusy);
+    const Exit r = cli({"run", "--resume", b.string(), "--until", std::to_string(kHopperT), "-q"});
+    EXPECT_TRUE(r.exited && r.code == 2) << r;
+    EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1) << r.err;  // one line
+    for (const std::string& s :
+         {std::string("in use by another hopperflow"), holder, std::string("nothing was changed")})
+      EXPECT_NE(r.err.find(s), std::string::npos) << "stderr lacks '" << s << "': " << r.err;
+    EXPECT_EQ(cli({"seal", b.string()}).code, 2);
+    EXPECT_TRUE(tree(b) == before) << "a refused command changed the run directory";
+
+    const fs::path c = fresh("locked_new");
+    fs::create_directories(c);
+    const hf::durable::DirLock held_new(c.string());
+    const Exit n = cli({"run", hopper_scene_file().string(), "--out", c.string(), "-q"});
+    EXPECT_TRUE(n.exited && n.code == 2) << n;
+    EXPECT_NE(n.err.find(holder), std::string::npos) << n.err;
+    for (const auto& e : fs::directory_iterator(c))
+      EXPECT_EQ(e.path().filename(), "run.lock") << "a refused new run wrote into the directory";
+  }
+  const Exit r = cli({"run", "--resume", b.string(), "--until", std::to_string(kHopperT), "-q"});
+  ASSERT_TRUE(r.exited && r.code == 0) << r;
+  expect_runs_identical(a, b);
+  EXPECT_NE(slurp(b / "run.lock").find("--resume"), std::string::npos)
+      << "run.lock does not name the command that last held it";
 }
 
 // A branch with the same dt and integrator is a resume in another directory: its snapshots,
@@ -1785,7 +1826,8 @@ void write_failure_then_resume(const std::string& fault, const std::string& name
     EXPECT_NE(e.path().extension(), ".tmp") << e.path();
   if (!fs::exists(b / "scene.toml")) {
     // The very first write failed: nothing of the run exists; it starts again.
-    EXPECT_TRUE(fs::is_empty(b)) << "a run that could not write its scene left files";
+    for (const auto& e : fs::directory_iterator(b))
+      EXPECT_EQ(e.path().filename(), "run.lock") << "a run that could not write its scene left it";
     const Exit r = cli({"run", hopper_scene_file().string(), "--out", b.string(), "-q"});
     ASSERT_TRUE(r.exited && r.code == 0) << r;
   } else {

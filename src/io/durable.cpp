@@ -1,6 +1,7 @@
 #include "io/durable.hpp"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 #include <zlib.h>
@@ -242,6 +243,65 @@ void verify_prefix(const std::string& path, std::uint64_t bytes, std::uint32_t w
     throw IoError(path + ": damaged: its first " + std::to_string(bytes) +
                   " bytes differ from what " + recorded_by +
                   " recorded (CRC-32); 'hopperflow check' lists the damage");
+}
+
+namespace {
+
+// "pid N: ARGV..." of this process, for whoever finds the directory locked.
+std::string lock_owner_text() {
+  std::string cmd;
+  try {
+    cmd = read_file("/proc/self/cmdline");
+  } catch (const IoError&) {
+  }
+  for (char& c : cmd)
+    if (c == '\0') c = ' ';
+  while (!cmd.empty() && cmd.back() == ' ') cmd.pop_back();
+  return "pid " + std::to_string(::getpid()) + (cmd.empty() ? "" : ": " + cmd) + "\n";
+}
+
+}  // namespace
+
+DirLock::DirLock(const std::string& dir) {
+  const std::string path = (std::filesystem::path(dir) / "run.lock").string();
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) throw IoError("cannot open " + path + " to lock the run directory: " + reason(errno));
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    std::string holder;
+    if (err == EWOULDBLOCK) {
+      try {
+        holder = read_file(path);
+      } catch (const IoError&) {
+      }
+      while (!holder.empty() && holder.back() == '\n') holder.pop_back();
+    }
+    ::close(fd);
+    if (err != EWOULDBLOCK) throw IoError("cannot lock " + path + ": " + reason(err));
+    throw DirBusy(dir + " is in use by another hopperflow (" +
+                  (holder.empty() ? std::string("its pid not yet written") : holder) +
+                  "); nothing was changed. Wait for it to end, or stop it with kill -TERM "
+                  "(it writes a checkpoint) and resume");
+  }
+  // Who holds it, for the message above; the lock works without it, so a failure is ignored.
+  const std::string owner = lock_owner_text();
+  if (::ftruncate(fd, 0) == 0) {
+    [[maybe_unused]] const ssize_t n = ::pwrite(fd, owner.data(), owner.size(), 0);
+  }
+  fd_ = fd;
+}
+
+DirLock& DirLock::operator=(DirLock&& o) noexcept {
+  if (this != &o) {
+    if (fd_ >= 0) ::close(fd_);
+    fd_ = o.fd_;
+    o.fd_ = -1;
+  }
+  return *this;
+}
+
+DirLock::~DirLock() {
+  if (fd_ >= 0) ::close(fd_);  // closing the last descriptor releases the flock
 }
 
 }  // namespace hf::durable

@@ -78,4 +78,32 @@ std::uint32_t crc32_of_prefix(const std::string& path, std::uint64_t bytes);
 void verify_prefix(const std::string& path, std::uint64_t bytes, std::uint32_t want,
                    const std::string& recorded_by);
 
+// Thrown when another process holds a run directory's lock (exit code 2: nothing was changed).
+struct DirBusy : IoError {
+  using IoError::IoError;
+};
+
+// An exclusive lock on a directory for as long as this object lives: flock(2) on DIR/run.lock,
+// which holds the owner's pid and command line. Two engines appending to one run's records
+// interleave their rows (a workflow restarted while its old job still ran did that once), so a
+// run, a resume and a seal take it before they read or write anything of the directory's. The
+// kernel drops the lock when the process ends however it ends, so it can never be stale; the
+// file itself stays and means nothing without the lock.
+class DirLock {
+ public:
+  DirLock() = default;
+  // Takes the lock (the directory must exist). Throws DirBusy naming the holder if another
+  // process has it, IoError if the lock file cannot be made.
+  explicit DirLock(const std::string& dir);
+  DirLock(DirLock&& o) noexcept : fd_(o.fd_) { o.fd_ = -1; }
+  DirLock& operator=(DirLock&& o) noexcept;
+  DirLock(const DirLock&) = delete;
+  DirLock& operator=(const DirLock&) = delete;
+  ~DirLock();
+  bool held() const { return fd_ >= 0; }
+
+ private:
+  int fd_ = -1;
+};
+
 }  // namespace hf::durable

@@ -305,6 +305,14 @@ int seal_run_dir(const std::string& dir_s, std::ostream& out) {
     out << "error: " << dir_s << " is not a run directory (no scene.toml)\n";
     return 2;
   }
+  // A running engine replaces its checkpoint and snapshots meanwhile: no sealing beside it.
+  durable::DirLock lock;
+  try {
+    lock = durable::DirLock(dir_s);
+  } catch (const IoError& e) {
+    out << "error: " << e.what() << "\n";
+    return 2;
+  }
   SceneSpec spec;
   try {
     spec = load_run_scene(dir);

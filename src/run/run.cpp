@@ -78,6 +78,8 @@ class Runner {
         throw ConfigError("--resume " + dir_.string() +
                           ": no checkpoint.h5 and no scene.toml there (was the run started with "
                           "hopperflow run?)");
+      // Before anything of the directory is read: another engine may be running it.
+      lock_ = durable::DirLock(dir_.string());
       // Killed before its first checkpoint: the run starts again from its scene.
       restart_ = !any_checkpoint;
       spec_ = load_scene((dir_ / "scene.toml").string());
@@ -146,6 +148,16 @@ class Runner {
 
  private:
   void prepare_dir() {
+    if (!o_.resume) {
+      // A new run's directory is locked once it exists; another run may have started in it
+      // since the check above.
+      fs::create_directories(dir_);
+      lock_ = durable::DirLock(dir_.string());
+      if (dir_holds_run(dir_))
+        throw ConfigError("--out " + dir_.string() +
+                          ": another run was started in this directory meanwhile; nothing was "
+                          "changed");
+    }
     if (!o_.resume || restart_) {
       // scene.toml first: a run killed from here on restarts from it with --resume.
       fs::create_directories(dir_);
@@ -427,6 +439,7 @@ class Runner {
 
   RunOptions o_;
   fs::path dir_;
+  durable::DirLock lock_;  // held from the first read of the run directory to the end
   SceneSpec spec_;
   Engine e_;
   std::optional<HopperController> hopper_;
