@@ -8,7 +8,10 @@ v_c, v_w and I_LMF against rho for all of them.
   python3 workflow/scripts/wall_experiment.py [--base a60_D8R__fast]
       [--variants a60_D8R_wall_E__fast a60_D8R_wall_mu_half__fast] [--t-start 1.0] [--t-end 5.5]
       [--engine build/hopperflow] [--results results] [--work results/wall_experiment]
-      [--out docs/paper/wall_experiment.md]
+      [--out docs/paper/wall_experiment.md] [--title "Wall experiments: the grain-wall parameters"]
+
+The same comparison serves any variant of the base scene (the fill experiment: --variants
+a60_D8R_fill_4R__fast --title "Fill experiment: the fill's lattice spacing" --out docs/paper/fill_experiment.md).
 
 An analysis already made (WORK/<run>/summary.json with the same window) is not made again.
 """
@@ -28,7 +31,7 @@ def profile_rows(d):
         return [r for r in csv.DictReader(f) if r["in_fit_range"] == "1"]
 
 
-def figure(dirs, labels, out_png, t0, t1):
+def figure(dirs, labels, out_png, t0, t1, title):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -53,7 +56,7 @@ def figure(dirs, labels, out_png, t0, t1):
     for ax in axes:
         ax.set_xlabel("rho (m)")
         ax.legend(fontsize=8)
-    fig.suptitle(f"wall experiments, |<v>|, fast preset, {t0:g}-{t1:g} s, the base case's regions")
+    fig.suptitle(f"{title}, |<v>|, fast preset, {t0:g}-{t1:g} s, the base case's regions")
     fig.tight_layout()
     fig.savefig(out_png + ".tmp.png", dpi=110)
     os.replace(out_png + ".tmp.png", out_png)
@@ -68,6 +71,8 @@ def main():
                     default=["a60_D8R_wall_E__fast", "a60_D8R_wall_mu_half__fast"])
     ap.add_argument("--t-start", type=float, default=1.0)
     ap.add_argument("--t-end", type=float, default=5.5)
+    ap.add_argument("--title", default="Wall experiments: the grain-wall parameters",
+                    help="what the variants change (the page's and the figure's title)")
     a = ap.parse_args()
     runs = [a.base] + a.variants
     found = dict(S.run_dirs(a.results, runs, "wall_experiment"))
@@ -86,7 +91,7 @@ def main():
 
     labels = {run: run.split("__")[0] for run in runs}
     lines = [
-        "# Wall experiments: the grain-wall parameters against the base case",
+        f"# {a.title} against the base case",
         "",
         f"Written by `workflow/scripts/wall_experiment.py`: every run analysed over "
         f"{a.t_start:g}-{a.t_end:g} s with the regions of `{a.base}`'s analysis (|<v>|); "
@@ -111,7 +116,7 @@ def main():
     lines.append("| FFTW (10 Hz forcing / other peaks) | " +
                  " | ".join(S.forcing(res[r]) for r in runs) + " |")
     out_png = os.path.splitext(a.out)[0] + ".png"
-    figure(dirs, labels, out_png, a.t_start, a.t_end)
+    figure(dirs, labels, out_png, a.t_start, a.t_end, a.title)
     lines += ["", f"Figure: `{os.path.basename(out_png)}`."]
     S.write_table(a.out, lines)
 
