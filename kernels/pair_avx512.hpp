@@ -548,12 +548,17 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   rows(maskz(on, Fx), maskz(on, Fy), maskz(on, Fz), Fr);
 
   // The sums in pair order (see pair_chunk): i's in registers over its run, j's in memory, each
-  // a padded Vec3a added as one 256-bit vector (the same three additions).
+  // a padded Vec3a added as one 256-bit vector (the same three additions). Only the lanes in
+  // contact: the others hold +0, and adding +0 changes no sum (a sum that starts at +0 is never
+  // -0), so skipping them saves half the read-modify-writes of j's sums and changes no bit.
   Vec3a* acc_f = nl.acc.force.data();
   Vec3a* acc_t = nl.acc.torque.data();
   Sym3* acc_d = nl.acc.damping.data();
   const std::size_t n = P.size();
-  for (int l = 0; l < kN; ++l) {
+  std::uint32_t live = 0;
+  for (int g = 0; g < G; ++g) live |= static_cast<std::uint32_t>(on.m[g]) << (8 * g);
+  for (; live != 0; live &= live - 1) {
+    const int l = __builtin_ctz(live);
     if (pp[l].i != run.i) {
       flush<kJac>(run, acc_f, acc_t, acc_d);
       run.i = pp[l].i;
