@@ -78,6 +78,9 @@ cases:
   # the fill experiment: the lattice at 4R instead of 3R (the paper: "typically 3R or 4R")
   - {name: a60_D8R_fill_4R, scene: profiles/paper_variants/a60_D8R_fill_4R.toml,
      label: "a60_D8R, fill at 4R (fast)"}
+  # the clogging question: a45_D6R (clogged at 1.5 s with seed 1) with another seed
+  - {name: a45_D6R_seed2, scene: profiles/paper_variants/a45_D6R_seed2.toml,
+     label: "a45_D6R, seed 2 (fast)"}
 
 # hopperflow compare over these groups of cases: results/compare/<group>/
 groups:
@@ -87,3 +90,4 @@ groups:
   a60_D8R_reinsertion: [a60_D8R, a60_D8R_reinsert_top]
   a60_D8R_wall: [a60_D8R, a60_D8R_wall_E, a60_D8R_wall_mu_half]
   a60_D8R_fill: [a60_D8R, a60_D8R_fill_4R]
+  a45_D6R_seeds: [a45_D6R, a45_D6R_seed2]
