@@ -168,6 +168,10 @@ if(HOPPERFLOW_BUILD_TESTS)
   add_test(NAME paper_figures_beverloo
            COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_paper_figures.py)
   set_tests_properties(paper_figures_beverloo PROPERTIES TIMEOUT 120)
+  # The study's run_case.py leaves a run directory another engine holds untouched.
+  add_test(NAME workflow_run_case_lock
+           COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_run_case.py)
+  set_tests_properties(workflow_run_case_lock PROPERTIES TIMEOUT 120)
   if(HOPPERFLOW_BUILD_BENCH)
     foreach(mode identical slowed)
       add_test(NAME perfab_e2e_${mode}

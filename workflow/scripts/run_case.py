@@ -16,10 +16,13 @@ engine, which writes a checkpoint before it exits. DIR/workflow.json records whi
 (and its SHA-256) made the run and every session (command, threads, engine binary SHA-256,
 host, Slurm job, wall time, exit code), DIR/workflow.log keeps this script's messages of every
 session; a run made from a different scene file is refused rather than continued or reused.
+A run directory another engine holds (its run.lock locked: a job of an earlier snakemake still
+running) is refused with exit 2 before this script writes anything there.
 The marker is JSON: case, preset, t_end, simulated time reached, wall time, particle-steps/s.
 """
 import argparse
 import datetime
+import fcntl
 import hashlib
 import json
 import os
@@ -75,6 +78,27 @@ def write_json_atomically(path, data):
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def holder_of(run_dir):
+    """Who holds the engine's lock on run_dir (its run.lock, flock(2)), or None if nobody does.
+    The lock is taken and dropped at once: the engine's own lock is what guards the run; this
+    only keeps the script from writing workflow.json or moving the directory under it."""
+    path = Path(run_dir) / "run.lock"
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:
+        return None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            text = path.read_text(errors="replace").strip()
+            return text or "its pid not yet written"
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
 
 
 def engine_has_preset_option(engine):
@@ -164,6 +188,11 @@ def main():
 
     run_dir = Path(a.dir)
     name = run_dir.name
+    holder = holder_of(run_dir)
+    if holder is not None:
+        log(f"error: {run_dir} is in use by another hopperflow ({holder}); nothing was changed. "
+            f"Wait for it to end, or stop it with kill -TERM (it writes a checkpoint)")
+        return 2
     global LOG_COPY
     LOG_COPY = run_dir / "workflow.log"
     scene_sha = sha256(a.scene)
