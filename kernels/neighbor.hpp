@@ -362,11 +362,22 @@ class NeighborList {
                   [&](std::uint32_t a, std::uint32_t b) { return P.id[a] < P.id[b]; });
   }
 
+  // Per thread: the cells around a cell, and their grains as columns (index, x, y, z, radius).
+  struct PairScratch {
+    std::vector<std::uint32_t> cells, j;
+    std::vector<double> x, y, z, r;
+  };
+
   // Pairs of block L: i in layer L (ascending), partners j > i within reach in the 3 x 3 cells
-  // around i's in layers L and L + 1, ascending.
-  void list_layer_pairs(const ParticleArrays& P, int L, std::vector<std::uint32_t>& cells) {
+  // around i's in layers L and L + 1, ascending. The grains of the cells around a cell are
+  // gathered once into columns, in storage order, so each grain of the cell tests one contiguous
+  // run of candidates (its partners are a suffix of it) without a branch per test, instead of
+  // up to 18 loops of one or two grains, each ending in a mispredicted branch. The same tests in
+  // the same order, so the same list.
+  void list_layer_pairs(const ParticleArrays& P, int L, PairScratch& s) {
     std::vector<Pair>& out = layer_pairs_[L];
     out.clear();
+    std::size_t n = 0;  // pairs listed
     const std::size_t base = std::size_t(L) * nuv_;
     for (int r = 0; r < nuv_; ++r) {
       const std::uint32_t s0 = cell_start_[base + r], s1 = cell_start_[base + r + 1];
@@ -374,7 +385,7 @@ class NeighborList {
       const int u = static_cast<int>(cell_uv_[r]) / nv_, v = static_cast<int>(cell_uv_[r]) % nv_;
       // The up to 18 cells around (u, v) in layers L and L + 1, in storage order: each cell is
       // one contiguous range of grains, so walking them in order lists partners ascending.
-      cells.clear();
+      s.cells.clear();
       for (int layer = L; layer <= std::min(L + 1, nlayers_ - 1); ++layer)
         for (int du = -1; du <= 1; ++du) {
           const int uu = u + du;
@@ -383,20 +394,47 @@ class NeighborList {
             const int vv = v + dv;
             if (vv < 0 || vv >= nv_) continue;
             const std::size_t c = std::size_t(layer) * nuv_ + rank_[uu * nv_ + vv];
-            if (cell_start_[c] < cell_start_[c + 1]) cells.push_back(static_cast<std::uint32_t>(c));
+            if (cell_start_[c] < cell_start_[c + 1])
+              s.cells.push_back(static_cast<std::uint32_t>(c));
           }
         }
-      std::sort(cells.begin(), cells.end());
+      std::sort(s.cells.begin(), s.cells.end());
+      std::size_t m = 0;
+      for (std::uint32_t c : s.cells) m += cell_start_[c + 1] - cell_start_[c];
+      if (s.j.size() < m) {  // the columns only grow (no allocation once they are large enough)
+        for (auto* col : {&s.x, &s.y, &s.z, &s.r}) col->resize(m);
+        s.j.resize(m);
+      }
+      std::uint32_t* cj = s.j.data();
+      double *cx = s.x.data(), *cy = s.y.data(), *cz = s.z.data(), *cr = s.r.data();
+      std::size_t k = 0;
+      for (std::uint32_t c : s.cells)
+        for (std::uint32_t j = cell_start_[c]; j < cell_start_[c + 1]; ++j, ++k) {
+          cj[k] = j;
+          cx[k] = P.pos[j].x;
+          cy[k] = P.pos[j].y;
+          cz[k] = P.pos[j].z;
+          cr[k] = P.radius[j];
+        }
+      // Room for every test of this cell; `n` is the list's end, out.resize(n) below.
+      const std::size_t need = n + std::size_t(s1 - s0) * m;
+      if (out.size() < need) out.resize(std::max(need, 2 * out.size()));
+      Pair* o = out.data();
+      std::size_t first = 0;  // the first candidate above i (the cell's own grains are in it)
       for (std::uint32_t i = s0; i < s1; ++i) {
+        while (first < m && cj[first] <= i) ++first;
         const Vec3 xi = P.pos[i];
         const double ri = P.radius[i];
-        for (std::uint32_t c : cells)
-          for (std::uint32_t j = std::max(cell_start_[c], i + 1); j < cell_start_[c + 1]; ++j) {
-            const double reach = ri + P.radius[j] + skin;
-            if (norm2(P.pos[j] - xi) < reach * reach) out.push_back({i, j});
-          }
+        for (std::size_t q = first; q < m; ++q) {
+          // norm2(P.pos[j] - xi) < (ri + r_j + skin)^2, the operations in the same order
+          const double dx = cx[q] - xi.x, dy = cy[q] - xi.y, dz = cz[q] - xi.z;
+          const double reach = ri + cr[q] + skin;
+          o[n] = Pair{i, cj[q]};
+          n += (dx * dx + dy * dy + dz * dz) < reach * reach;
+        }
       }
     }
+    out.resize(n);
   }
 
   void list_layer_walls(const ParticleArrays& P, const WallSet& walls, int L) {
@@ -413,7 +451,7 @@ class NeighborList {
   std::vector<std::uint32_t> cell_key_, order_, cell_start_, fill_, rank_, cell_uv_;
   std::vector<std::vector<Pair>> layer_pairs_;
   std::vector<std::vector<WallCandidate>> layer_walls_;
-  std::vector<std::vector<std::uint32_t>> scratch_;  // per thread: the cells around a cell
+  std::vector<PairScratch> scratch_;  // per thread
   double lo_[3] = {0, 0, 0};
   double cutoff_ = 0, width_ = 1, cell_ = 1;
   bool built_ = false;
