@@ -56,7 +56,9 @@ def figure(dirs, labels, out_png, t0, t1, title):
     for ax in axes:
         ax.set_xlabel("rho (m)")
         ax.legend(fontsize=8)
-    fig.suptitle(f"{title}, |<v>|, fast preset, {t0:g}-{t1:g} s, the base case's regions")
+    presets = sorted({run.split("__")[1] for run in dirs if "__" in run})
+    fig.suptitle(f"{title}, |<v>|, {' and '.join(presets)} preset{'s' if len(presets) > 1 else ''}, "
+                 f"{t0:g}-{t1:g} s, the base case's regions")
     fig.tight_layout()
     fig.savefig(out_png + ".tmp.png", dpi=110)
     os.replace(out_png + ".tmp.png", out_png)
@@ -89,7 +91,8 @@ def main():
         dirs[run] = out
         print(f"wall_experiment: {run} done", file=sys.stderr)
 
-    labels = {run: run.split("__")[0] for run in runs}
+    # each label names the run's preset (the directory's suffix), as every study figure does
+    labels = {run: "{} ({})".format(*run.split("__", 1)) if "__" in run else run for run in runs}
     lines = [
         f"# {a.title} against the base case",
         "",
