@@ -31,7 +31,7 @@ def profile_rows(d):
         return [r for r in csv.DictReader(f) if r["in_fit_range"] == "1"]
 
 
-def figure(dirs, labels, out_png, t0, t1, title):
+def figure(dirs, labels, presets, out_png, t0, t1, title):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -56,7 +56,6 @@ def figure(dirs, labels, out_png, t0, t1, title):
     for ax in axes:
         ax.set_xlabel("rho (m)")
         ax.legend(fontsize=8)
-    presets = sorted({run.split("__")[1] for run in dirs if "__" in run})
     fig.suptitle(f"{title}, |<v>|, {' and '.join(presets)} preset{'s' if len(presets) > 1 else ''}, "
                  f"{t0:g}-{t1:g} s, the base case's regions")
     fig.tight_layout()
@@ -91,8 +90,11 @@ def main():
         dirs[run] = out
         print(f"wall_experiment: {run} done", file=sys.stderr)
 
-    # each label names the run's preset (the directory's suffix), as every study figure does
-    labels = {run: "{} ({})".format(*run.split("__", 1)) if "__" in run else run for run in runs}
+    # a run directory is <case>__<preset>: each label names the run's preset, as every study
+    # figure does, and the title names the presets of them all
+    case_preset = {run: run.split("__", 1) for run in runs}
+    labels = {run: f"{cp[0]} ({cp[1]})" if len(cp) == 2 else run for run, cp in case_preset.items()}
+    presets = sorted({cp[1] for cp in case_preset.values() if len(cp) == 2})
     lines = [
         f"# {a.title} against the base case",
         "",
@@ -119,7 +121,7 @@ def main():
     lines.append("| FFTW (10 Hz forcing / other peaks) | " +
                  " | ".join(S.forcing(res[r]) for r in runs) + " |")
     out_png = os.path.splitext(a.out)[0] + ".png"
-    figure(dirs, labels, out_png, a.t_start, a.t_end, a.title)
+    figure(dirs, labels, presets, out_png, a.t_start, a.t_end, a.title)
     lines += ["", f"Figure: `{os.path.basename(out_png)}`."]
     S.write_table(a.out, lines)
 
