@@ -172,6 +172,10 @@ if(HOPPERFLOW_BUILD_TESTS)
   add_test(NAME workflow_run_case_lock
            COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_run_case.py)
   set_tests_properties(workflow_run_case_lock PROPERTIES TIMEOUT 120)
+  # stationarity.py --merge: one run's rows replaced or added, the rest of the page kept.
+  add_test(NAME workflow_page_merge
+           COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_page_merge.py)
+  set_tests_properties(workflow_page_merge PROPERTIES TIMEOUT 120)
   if(HOPPERFLOW_BUILD_BENCH)
     foreach(mode identical slowed)
       add_test(NAME perfab_e2e_${mode}

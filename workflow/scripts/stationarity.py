@@ -89,11 +89,41 @@ def common_args(ap, work, out):
     ap.add_argument("--results", default="results")
     ap.add_argument("--work", default=os.path.join("results", work))
     ap.add_argument("--out", default=os.path.join("docs", "paper", out))
+    ap.add_argument("--merge", action="store_true",
+                    help="replace or add only these runs' rows in the existing --out page and keep "
+                         "the rest of it (its text, its other runs' rows, its figures untouched)")
     ap.add_argument("runs", nargs="*", help="runs (<case>__<preset>); default: every analysed run")
 
 
-def write_table(path, lines):
-    """The markdown table, committed by rename (a reader never sees half of it)."""
+def split_table(lines):
+    """(text before the table, its two header lines, {run: its rows}, text after it). A run's
+    rows start at the row whose first cell names it; rows with an empty first cell follow it."""
+    start = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    end = start
+    while end < len(lines) and lines[end].startswith("|"):
+        end += 1
+    groups = {}
+    run = None
+    for row in lines[start + 2:end]:
+        run = row.split("|")[1].strip() or run
+        groups.setdefault(run, []).append(row)
+    return lines[:start], lines[start:start + 2], groups, lines[end:]
+
+
+def merge_table(old_lines, new_lines):
+    """The old page with the new page's runs' rows in place of their old ones (or added), rows
+    sorted by run; the old page's text, header and other rows stay as they were."""
+    head, header, groups, tail = split_table(old_lines)
+    groups.update(split_table(new_lines)[2])
+    return head + header + [row for run in sorted(groups) for row in groups[run]] + tail
+
+
+def write_table(path, lines, merge=False):
+    """The markdown table, committed by rename (a reader never sees half of it). merge: into
+    the page already at path (merge_table)."""
+    if merge:
+        with open(path) as f:
+            lines = merge_table(f.read().rstrip("\n").split("\n"), lines)
     os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     with open(path + ".tmp", "w") as f:
         f.write("\n".join(lines) + "\n")
@@ -157,7 +187,7 @@ def main():
                          f"{fmt(a1, e1)} | {fmt(a2, e2)} | {z} |")
             first = False
         lines.append(f"| | | FFTW | {forcing(whole)} | {forcing(h1)} | {forcing(h2)} | |")
-    write_table(a.out, lines)
+    write_table(a.out, lines, a.merge)
 
 
 if __name__ == "__main__":

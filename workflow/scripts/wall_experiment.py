@@ -75,6 +75,8 @@ def main():
     ap.add_argument("--title", default="Wall experiments: the grain-wall parameters",
                     help="what the variants change (the page's and the figure's title)")
     a = ap.parse_args()
+    if a.merge:
+        ap.error("--merge: this page compares its runs side by side, it has no rows per run")
     runs = [a.base] + a.variants
     found = dict(S.run_dirs(a.results, runs, "wall_experiment"))
     missing = [r for r in runs if r not in found]

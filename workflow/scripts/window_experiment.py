@@ -121,13 +121,13 @@ def main():
             lines.append(f"| {run if 'steady' in label else ''} | {label} | {' | '.join(cells)} | "
                          f"{fmt_lmf(lmf_ends(d))} |")
         print(f"window_experiment: {run} done", file=sys.stderr)
-    if dirs:
+    if dirs and not a.merge:  # a merged page keeps its figures (drawn from all its runs)
         lines += ["", f"Figures: `{os.path.basename(figure(dirs, a.t_start, a.out))}` (I_LMF)"]
         land = landscape(dirs, a.out)
         if land:
             lines[-1] += f", `{os.path.basename(land)}` (the fields of alpha = 60, from t = {a.t_start:g} s)"
         lines[-1] += "."
-    S.write_table(a.out, lines)
+    S.write_table(a.out, lines, a.merge)
 
 
 if __name__ == "__main__":
