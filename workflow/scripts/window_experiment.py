@@ -4,8 +4,10 @@ snapshots from the whole simulation" (5-10 s), which may include the fill's sett
 orifice closed and the start of the discharge. This script analyses each run over another window
 (default: from t = 0, the whole simulation) with the regions of its steady-window analysis, and
 tabulates n_c, n_w, I_MF and I_LMF at both ends of the fit range against the steady window.
+The other window ends where the steady one does, or at --t-end-max (e.g. 10, the paper's
+longest run, for a run made longer than the paper's to cover a turnover).
 
-  python3 workflow/scripts/window_experiment.py [--t-start 0] [--engine build/hopperflow]
+  python3 workflow/scripts/window_experiment.py [--t-start 0] [--t-end-max T] [--engine build/hopperflow]
       [--results results] [--work results/window_experiment]
       [--out docs/paper/window_whole.md] [case__preset ...]
 """
@@ -89,6 +91,8 @@ def landscape(dirs, out_md):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--t-start", type=float, default=0.0)
+    ap.add_argument("--t-end-max", type=float, default=None,
+                    help="end the other window here if the steady one ends later (s)")
     S.common_args(ap, "window_experiment", "window_whole.md")
     a = ap.parse_args()
     lines = [
@@ -109,14 +113,16 @@ def main():
         steady_dir = os.path.join(rd, "analysis")
         steady = S.read_json(os.path.join(steady_dir, "summary.json"))
         st = steady["steady_state"]
-        out = os.path.join(a.work, run, f"from_{a.t_start:g}")
+        t_end = st["t_end_s"] if a.t_end_max is None else min(st["t_end_s"], a.t_end_max)
+        out = os.path.join(a.work, run, f"from_{a.t_start:g}" +
+                           ("" if t_end == st["t_end_s"] else f"_to_{t_end:g}"))
         os.makedirs(os.path.dirname(out), exist_ok=True)
-        other = S.analyse_half(a.engine, rd, out, a.t_start, st["t_end_s"],
+        other = S.analyse_half(a.engine, rd, out, a.t_start, t_end,
                                S.same_regions(steady.get("options") or {}))
         dirs[run] = (steady_dir, out, st["t_start_s"], st["t_end_s"])
         for label, s, d in ((f"{st['t_start_s']:.2f}-{st['t_end_s']:.2f} (steady)", steady,
                              steady_dir),
-                            (f"{a.t_start:.2f}-{st['t_end_s']:.2f}", other, out)):
+                            (f"{a.t_start:.2f}-{t_end:.2f}", other, out)):
             cells = [S.fmt(S.get(s, vp), S.get(s, ep)) for _, vp, ep in S.OBSERVABLES[:3]]
             lines.append(f"| {run if 'steady' in label else ''} | {label} | {' | '.join(cells)} | "
                          f"{fmt_lmf(lmf_ends(d))} |")
