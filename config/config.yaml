@@ -44,7 +44,9 @@ analyze_runtime: 120  # minutes per analyze/compare job
 analyze_options: ["--quantity", "velocity"]
 
 # Each case: name, scene; optional preset, t_end, t_start, threads, mem_mb, runtime,
-# analyze_options, label (the legend in the compare figures; default "<name> (<preset>)").
+# analyze_options, label (the legend in the compare figures; default "<name> (<preset>)"),
+# turnover (false: workflow/scripts/turnover.py leaves its t_end alone, for an experiment
+# compared over the study's window).
 # A run's directory is results/runs/<name>__<preset>/.
 cases:
   - {name: a45_D6R, scene: profiles/paper/a45_D6R.toml}
@@ -64,23 +66,23 @@ cases:
   - {name: a75_D24R, scene: profiles/paper/a75_D24R.toml}
   # the presets side by side on the same window (issue 9): a60_D8R also with "paper"
   - {name: a60_D8R_paper, scene: profiles/paper/a60_D8R.toml, preset: paper,
-     label: "a60_D8R (paper)"}
+     label: "a60_D8R (paper)", turnover: false}
   # the reinsertion experiment: the old placement (above the highest grain) against the
   # paper's (on the local surface), same case, same preset
   - {name: a60_D8R_reinsert_top, scene: profiles/paper_variants/a60_D8R_reinsert_top.toml,
-     label: "a60_D8R, reinsertion on top (fast)"}
+     label: "a60_D8R, reinsertion on top (fast)", turnover: false}
   # the wall experiments (docs/paper/REPRODUCTION.md): the grain-wall E_eff = E instead of E/2,
   # and the grain-wall friction halved
   - {name: a60_D8R_wall_E, scene: profiles/paper_variants/a60_D8R_wall_E.toml,
-     label: "a60_D8R, wall E_eff = E (fast)"}
+     label: "a60_D8R, wall E_eff = E (fast)", turnover: false}
   - {name: a60_D8R_wall_mu_half, scene: profiles/paper_variants/a60_D8R_wall_mu_half.toml,
-     label: "a60_D8R, wall friction halved (fast)"}
+     label: "a60_D8R, wall friction halved (fast)", turnover: false}
   # the fill experiment: the lattice at 4R instead of 3R (the paper: "typically 3R or 4R")
   - {name: a60_D8R_fill_4R, scene: profiles/paper_variants/a60_D8R_fill_4R.toml,
-     label: "a60_D8R, fill at 4R (fast)"}
+     label: "a60_D8R, fill at 4R (fast)", turnover: false}
   # the clogging question: a45_D6R (clogged at 1.5 s with seed 1) with another seed
   - {name: a45_D6R_seed2, scene: profiles/paper_variants/a45_D6R_seed2.toml,
-     label: "a45_D6R, seed 2 (fast)"}
+     label: "a45_D6R, seed 2 (fast)", turnover: false}
 
 # hopperflow compare over these groups of cases: results/compare/<group>/
 groups:

@@ -37,7 +37,7 @@ def _turnover_t_end(cfg):
 
 def _resolve_cases(cfg):
     known = {"name", "scene", "preset", "t_end", "t_start", "threads", "mem_mb", "runtime",
-             "analyze_options", "label"}
+             "analyze_options", "label", "turnover"}  # turnover: read by turnover.py only
     cases = {}
     turnover = _turnover_t_end(cfg)
     if not isinstance(cfg.get("cases"), list) or not cfg["cases"]:

@@ -11,6 +11,9 @@ docs/paper/data/*/summary.json) and writes a YAML file of overrides that the wor
 
 A case without an analysed run keeps the study's t_end; rerun this script after it has one. The
 next `snakemake` call extends the runs (a longer t_end resumes a finished run) and re-analyses.
+A case also keeps its t_end when its config entry says `turnover: false` (an experiment compared
+over the study's window), when its orifice clogged in the window (its rate is not a flowing
+one), or when a turnover would need more than --max-t-end (default 70 s).
 """
 import argparse
 import json
@@ -40,6 +43,8 @@ def main():
     ap.add_argument("--results", default="results")
     ap.add_argument("--archive", default=None)
     ap.add_argument("--turnovers", type=float, default=1.0)
+    ap.add_argument("--max-t-end", type=float, default=70.0,
+                    help="a case needing a longer run keeps its t_end (s)")
     ap.add_argument("--out", default="config/turnover.yaml")
     a = ap.parse_args()
     with open(a.config) as f:
@@ -57,11 +62,28 @@ def main():
         s = runs.get(run)
         d = (s or {}).get("discharge") or {}
         W, n = d.get("rate_grains_per_s"), d.get("mean_in_hopper")
+        clog = (d.get("interruptions") or {}).get("total_s") or 0.0
+        if c.get("turnover", True) is False:
+            notes.append(f"{name}: turnover: false in the config; keeps t_end {t_end}")
+            continue
         if not W or not n:
             notes.append(f"{name}: no analysed run with a discharge rate yet; keeps t_end {t_end}")
             continue
+        if clog > 0:
+            notes.append(f"{name}: the orifice clogged for {clog:.2f} s of the window, so "
+                         f"W = {W:.1f} grains/s is not a flowing rate; keeps t_end {t_end}")
+            continue
         need = t_start + a.turnovers * n / W
         t = max(t_end, math.ceil(need * 2) / 2)
+        # A run whose window already holds 99.9 % of the turnovers asked for is not extended
+        # (for a75_D8R that last 0.1 % would rerun it from the fill on a fresh machine).
+        t_run = ((s or {}).get("steady_state") or {}).get("t_end_s") or 0.0
+        if t_start + 0.999 * (need - t_start) <= t_run < t:
+            t = max(t_end, t_run)
+        if t > a.max_t_end:
+            notes.append(f"{name}: W = {W:.1f} grains/s: {a.turnovers:g} turnover needs t_end >= "
+                         f"{need:.2f} s, beyond --max-t-end {a.max_t_end:g} s; keeps t_end {t_end}")
+            continue
         overrides[name] = t
         notes.append(f"{name}: W = {W:.1f} grains/s, {n:.0f} grains in the hopper: "
                      f"{a.turnovers:g} turnover needs t_end >= {need:.2f} s -> {t:g} s")
