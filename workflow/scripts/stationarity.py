@@ -83,15 +83,17 @@ def forcing(s):
     return ("yes" if f else "no") + " / " + (", ".join(others) if others else "none")
 
 
-def common_args(ap, work, out):
-    """The options this script and window_experiment.py share."""
+def common_args(ap, work, out, per_run_rows=True):
+    """The options this script, window_experiment.py and wall_experiment.py share; --merge only
+    for a page with rows per run (per_run_rows)."""
     ap.add_argument("--engine", default="build/hopperflow")
     ap.add_argument("--results", default="results")
     ap.add_argument("--work", default=os.path.join("results", work))
     ap.add_argument("--out", default=os.path.join("docs", "paper", out))
-    ap.add_argument("--merge", action="store_true",
-                    help="replace or add only these runs' rows in the existing --out page and keep "
-                         "the rest of it (its text, its other runs' rows, its figures untouched)")
+    if per_run_rows:
+        ap.add_argument("--merge", action="store_true",
+                        help="replace or add only these runs' rows in the existing --out page and "
+                             "keep the rest of it (its text, its other runs' rows, its figures)")
     ap.add_argument("runs", nargs="*", help="runs (<case>__<preset>); default: every analysed run")
 
 

@@ -66,7 +66,7 @@ def figure(dirs, labels, presets, out_png, t0, t1, title):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    S.common_args(ap, "wall_experiment", "wall_experiment.md")
+    S.common_args(ap, "wall_experiment", "wall_experiment.md", per_run_rows=False)
     ap.add_argument("--base", default="a60_D8R__fast")
     ap.add_argument("--variants", nargs="+",
                     default=["a60_D8R_wall_E__fast", "a60_D8R_wall_mu_half__fast"])
@@ -75,8 +75,6 @@ def main():
     ap.add_argument("--title", default="Wall experiments: the grain-wall parameters",
                     help="what the variants change (the page's and the figure's title)")
     a = ap.parse_args()
-    if a.merge:
-        ap.error("--merge: this page compares its runs side by side, it has no rows per run")
     runs = [a.base] + a.variants
     found = dict(S.run_dirs(a.results, runs, "wall_experiment"))
     missing = [r for r in runs if r not in found]
