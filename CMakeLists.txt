@@ -176,6 +176,10 @@ if(HOPPERFLOW_BUILD_TESTS)
   add_test(NAME workflow_page_merge
            COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_page_merge.py)
   set_tests_properties(workflow_page_merge PROPERTIES TIMEOUT 120)
+  # drift.py's constant, line and relaxation fits recover known synthetic exponents.
+  add_test(NAME workflow_drift_fits
+           COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_drift.py)
+  set_tests_properties(workflow_drift_fits PROPERTIES TIMEOUT 120)
   if(HOPPERFLOW_BUILD_BENCH)
     foreach(mode identical slowed)
       add_test(NAME perfab_e2e_${mode}

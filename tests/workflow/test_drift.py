@@ -1,0 +1,63 @@
+#!/usr/bin/python3
+"""drift.py's fits on synthetic exponents with known truth (ctest workflow_drift_fits):
+- a relaxation n(t) = 2.2 + 0.3 exp(-t / 8 s) sampled at 8 pieces over 30 s with Gaussian noise
+  of 0.005: n_inf and tau recovered within 3 of their errors, tau measured, the constant
+  rejected (chi2/dof > 10) and the line's slope negative beyond 3 errors;
+- a constant 2.5 with the same noise: the line's slope within 3 errors of 0, chi2/dof of the
+  constant below 3, and the relaxation not claiming a measured tau with an n_inf away from 2.5;
+- the distance to the paper's range: 0 inside, (v - 2.176) / e above, (v - 1.868) / e below."""
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..",
+                                "workflow", "scripts"))
+import drift as D  # noqa: E402
+
+
+def main():
+    failures = []
+    rng = np.random.default_rng(12345)
+    t = (np.arange(8) + 0.5) * 30 / 8
+    e = np.full(8, 0.005)
+    for trial in range(20):
+        y = D.relax(t, 2.2, 0.3, 8.0) + rng.normal(0, 0.005, 8)
+        f = D.fit_series(t, y, e)
+        rel = f["relaxation"]
+        if abs(rel["n_inf"] - 2.2) > 3 * rel["n_inf_err"] + 1e-12:
+            failures.append(f"trial {trial}: n_inf {rel['n_inf']} +- {rel['n_inf_err']}, truth 2.2")
+        if abs(rel["tau_s"] - 8.0) > 3 * rel["tau_err"]:
+            failures.append(f"trial {trial}: tau {rel['tau_s']} +- {rel['tau_err']}, truth 8")
+        if not rel["tau_measured"]:
+            failures.append(f"trial {trial}: tau not measured on a clear relaxation")
+        if f["constant"]["chi2_dof"] < 10:
+            failures.append(f"trial {trial}: constant chi2/dof {f['constant']['chi2_dof']}")
+        if f["line"]["slope_per_s"] > -3 * f["line"]["slope_err"]:
+            failures.append(f"trial {trial}: slope {f['line']['slope_per_s']} not negative")
+    flat_slopes = 0
+    for trial in range(20):
+        y = 2.5 + rng.normal(0, 0.005, 8)
+        f = D.fit_series(t, y, e)
+        line = f["line"]
+        if abs(line["slope_per_s"]) > 3 * line["slope_err"]:
+            flat_slopes += 1
+        if f["constant"]["chi2_dof"] > 3.5:
+            failures.append(f"flat trial {trial}: constant chi2/dof {f['constant']['chi2_dof']}")
+        rel = f.get("relaxation")
+        if rel and rel["tau_measured"] and abs(rel["n_inf"] - 2.5) > 3 * rel["n_inf_err"]:
+            failures.append(f"flat trial {trial}: relaxation claims n_inf {rel['n_inf']}")
+    if flat_slopes > 1:  # 3 errors: 0.3 % of trials by chance, so at most 1 of 20
+        failures.append(f"{flat_slopes} of 20 flat series gave a slope beyond 3 errors")
+    for v, err, want in ((2.0, 0.01, 0.0), (2.276, 0.01, 10.0), (1.768, 0.02, -5.0)):
+        got = D.paper_distance(v, err)
+        if abs(got - want) > 1e-9:
+            failures.append(f"paper_distance({v}, {err}) = {got}, want {want}")
+    if failures:
+        print("\n".join(failures))
+        sys.exit(1)
+    print("drift fits: all checks passed")
+
+
+if __name__ == "__main__":
+    main()
