@@ -5,15 +5,68 @@
   rejected (chi2/dof > 10) and the line's slope negative beyond 3 errors;
 - a constant 2.5 with the same noise: the line's slope within 3 errors of 0, chi2/dof of the
   constant below 3, and the relaxation not claiming a measured tau with an n_inf away from 2.5;
-- the distance to the paper's range: 0 inside, (v - 2.176) / e above, (v - 1.868) / e below."""
+- the distance to the paper's range: 0 inside, (v - 2.176) / e above, (v - 1.868) / e below;
+- the page from the archive alone (no run with snapshots, as on another machine): every run's
+  drift.json gives its rows and fits, and the figure is written."""
+import json
 import os
+import re
+import shutil
+import subprocess
 import sys
+import tempfile
 
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..",
                                 "workflow", "scripts"))
 import drift as D  # noqa: E402
+
+
+def page_from_archive(rng):
+    failures = []
+    tmp = tempfile.mkdtemp(prefix="drift_test_")
+    try:
+        os.makedirs(os.path.join(tmp, "results", "runs"))
+        for run, n_inf in (("a1_D8R__fast", 2.2), ("a2_D8R__fast", 2.6)):
+            pieces = []
+            for k in range(8):
+                mid = (k + 0.5) * 4.0
+                pieces.append({"t_start_s": 1 + 4.0 * k, "t_end_s": 5 + 4.0 * k,
+                               "n_w": float(D.relax(mid, n_inf, 0.3, 6.0) + rng.normal(0, 0.005)),
+                               "n_w_err": 0.005, "n_c": 2.0, "n_c_err": 0.01, "I_MF": 0.4,
+                               "I_MF_err": 0.01, "W": 600.0, "W_err": 3.0})
+            os.makedirs(os.path.join(tmp, "data", run))
+            with open(os.path.join(tmp, "data", run, "drift.json"), "w") as f:
+                json.dump({"run": run, "window_s": [1, 33], "turnover_s": 32.0, "pieces": pieces}, f)
+        out = os.path.join(tmp, "page", "drift.md")
+        script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "workflow",
+                              "scripts", "drift.py")
+        r = subprocess.run([sys.executable, script, "--results", os.path.join(tmp, "results"),
+                            "--archive", os.path.join(tmp, "data"), "--out", out],
+                           capture_output=True, text=True)
+        if r.returncode != 0:
+            return [f"drift.py from the archive failed: {r.stderr}"]
+        page = open(out).read()
+        for run in ("a1_D8R__fast", "a2_D8R__fast"):
+            if page.count(f"| {run} |") != 3:  # its first piece row and its two fit rows
+                failures.append(f"page rows of {run}: {page.count(f'| {run} |')}, want 3")
+        if not os.path.isfile(os.path.join(tmp, "page", "drift.png")):
+            failures.append("drift.png not written")
+        for run, truth in (("a1_D8R__fast", 2.2), ("a2_D8R__fast", 2.6)):
+            m = re.search(rf"\| {run} \| n_w \|.*n_inf ([0-9.]+)\(([0-9]+)\)", page)
+            if not m:
+                failures.append(f"no n_w relaxation row for {run}:\n" + page)
+                continue
+            digits = len(m.group(1).split(".")[1])
+            value, err = float(m.group(1)), int(m.group(2)) * 10.0 ** -digits
+            if abs(value - truth) > 3 * err:
+                failures.append(f"{run}: page's n_inf {value}({err}), truth {truth}")
+        if page.count("tau not measured") != 2:  # the two flat n_c series
+            failures.append(f"'tau not measured' {page.count('tau not measured')} times, want 2")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return failures
 
 
 def main():
@@ -53,6 +106,7 @@ def main():
         got = D.paper_distance(v, err)
         if abs(got - want) > 1e-9:
             failures.append(f"paper_distance({v}, {err}) = {got}, want {want}")
+    failures += page_from_archive(rng)
     if failures:
         print("\n".join(failures))
         sys.exit(1)

@@ -6,12 +6,16 @@ relaxation n(t) = n_inf + A exp(-(t - t0) / tau). Times are also given in turnov
 grains in the hopper over the discharge rate of the whole window).
 
   python3 workflow/scripts/drift.py [--pieces 8] [--engine build/hopperflow] [--results results]
-      [--work results/drift] [--out docs/paper/drift.md] [case__preset ...]
+      [--work results/drift] [--archive docs/paper/data] [--out docs/paper/drift.md]
+      [case__preset ...]
 
-Only runs with their snapshots can be cut. A piece already analysed (WORK/<run>/pNN/ with the
-same window) is not analysed again, so adding a run reanalyses only that run.
+Only runs with their snapshots can be cut. Each cut run's pieces go to ARCHIVE/<run>/drift.json
+(their windows and values, not the analyses), and the page is drawn from every run there, so a
+run whose snapshots are gone (another machine) keeps its rows. A piece already analysed
+(WORK/<run>/pNN/ over the same window) is not analysed again.
 """
 import argparse
+import json
 import math
 import os
 import sys
@@ -25,6 +29,8 @@ import stationarity as S  # noqa: E402  (the same analysis of a window over the 
 PAPER_N = (1.868, 2.176)  # the paper's range of exponents (Results)
 SERIES = (("n_w", ("fits", "wall", "n"), ("fits", "wall", "n_err")),
           ("n_c", ("fits", "center", "n"), ("fits", "center", "n_err")))
+EXTRA = (("I_MF", ("mass_flow_index", "value"), ("mass_flow_index", "error")),
+         ("W", ("discharge", "rate_grains_per_s"), ("discharge", "rate_grains_per_s_err")))
 
 
 def relax(t, n_inf, amp, tau):
@@ -68,9 +74,11 @@ def fit_series(t, y, e):
         if best is not None:
             p, cov, chi = best
             err = np.sqrt(np.abs(np.diag(cov)) * max(1, chi))
-            # A tau at its bound or with an error above itself is not measured: the data then
-            # hold no curvature, and n_inf is an extrapolation, not a plateau.
-            measured = bool(err[2] < p[2] and 1.01e-3 * span < p[2] < 0.99e3 * span)
+            # tau is measured only where the data hold a relaxation: an amplitude beyond 3 of
+            # its errors and tau within its bounds to better than a factor 2. Otherwise n_inf is
+            # an extrapolation or a mean, not a plateau.
+            measured = bool(np.all(np.isfinite(err)) and abs(p[1]) > 3 * err[1]
+                            and err[2] < 0.5 * p[2] and 1.01e-3 * span < p[2] < 0.99e3 * span)
             out["relaxation"] = {"n_inf": float(p[0]), "n_inf_err": float(err[0]),
                                  "amp": float(p[1]), "amp_err": float(err[1]),
                                  "tau_s": float(p[2]), "tau_err": float(err[2]),
@@ -86,14 +94,29 @@ def paper_distance(v, e):
     return (v - (hi if v > hi else lo)) / e
 
 
-def piece_rows(run, pieces, fits, turnover_s):
+def piece_record(lo, hi, summary):
+    """What the page needs of one piece's analysis: its window and each value with its error."""
+    rec = {"t_start_s": lo, "t_end_s": hi}
+    for name, vp, ep in SERIES + EXTRA:
+        rec[name], rec[name + "_err"] = S.get(summary, vp), S.get(summary, ep)
+    return rec
+
+
+def fits_of(record):
+    pieces = record["pieces"]
+    t = [0.5 * (p["t_start_s"] + p["t_end_s"]) - pieces[0]["t_start_s"] for p in pieces]
+    return {name: fit_series(t, [p[name] for p in pieces], [p[name + "_err"] for p in pieces])
+            for name, _, _ in SERIES}
+
+
+def piece_rows(run, record):
     rows = []
-    for k, (lo, hi, s) in enumerate(pieces):
-        cells = [S.fmt(S.get(s, vp), S.get(s, ep)) for _, vp, ep in SERIES]
-        mid = 0.5 * (lo + hi) - pieces[0][0]
-        rows.append(f"| {run if k == 0 else ''} | {lo:.2f}-{hi:.2f} | {mid / turnover_s:.2f} | "
-                    + " | ".join(cells) + f" | {S.fmt(S.get(s, ('mass_flow_index', 'value')), S.get(s, ('mass_flow_index', 'error')))}"
-                    f" | {S.fmt(S.get(s, ('discharge', 'rate_grains_per_s')), S.get(s, ('discharge', 'rate_grains_per_s_err')))} |")
+    pieces, turnover_s = record["pieces"], record["turnover_s"]
+    for k, p in enumerate(pieces):
+        mid = 0.5 * (p["t_start_s"] + p["t_end_s"]) - pieces[0]["t_start_s"]
+        cells = [S.fmt(p[name], p[name + "_err"]) for name, _, _ in SERIES + EXTRA]
+        rows.append(f"| {run if k == 0 else ''} | {p['t_start_s']:.2f}-{p['t_end_s']:.2f} | "
+                    f"{mid / turnover_s:.2f} | " + " | ".join(cells) + " |")
     return rows
 
 
@@ -124,21 +147,21 @@ def fit_rows(run, fits, turnover_s):
     return rows
 
 
-def figure(results, out_md):
+def figure(records, all_fits, out_md):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
-    for ax, (name, vp, ep) in zip(axes, SERIES):
+    for ax, (name, _, _) in zip(axes, SERIES):
         ax.axhspan(*PAPER_N, color="0.85", label="the paper's range")
-        for run, (pieces, fits, turnover_s) in sorted(results.items()):
-            t0 = pieces[0][0]
-            t = np.array([0.5 * (lo + hi) - t0 for lo, hi, _ in pieces])
-            y = [S.get(s, vp) for _, _, s in pieces]
-            e = [S.get(s, ep) for _, _, s in pieces]
-            line = ax.errorbar(t / turnover_s, y, e, marker="o", ms=3, lw=0, elinewidth=1,
-                               label=run.split("__")[0])
-            rel = fits[name].get("relaxation")
+        for run, record in sorted(records.items()):
+            pieces, turnover_s = record["pieces"], record["turnover_s"]
+            t0 = pieces[0]["t_start_s"]
+            t = np.array([0.5 * (p["t_start_s"] + p["t_end_s"]) - t0 for p in pieces])
+            line = ax.errorbar(t / turnover_s, [p[name] for p in pieces],
+                               [p[name + "_err"] for p in pieces], marker="o", ms=3, lw=0,
+                               elinewidth=1, label=run.split("__")[0])
+            rel = all_fits[run][name].get("relaxation")
             if rel:
                 tt = np.linspace(0, t[-1], 100)
                 ax.plot(tt / turnover_s, relax(tt, rel["n_inf"], rel["amp"], rel["tau_s"]),
@@ -149,6 +172,7 @@ def figure(results, out_md):
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     path = os.path.splitext(out_md)[0] + ".png"
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
     fig.savefig(path + ".tmp.png", dpi=110)
     os.replace(path + ".tmp.png", path)
     print("figure:", path)
@@ -169,47 +193,67 @@ def analyse_piece(engine, run_dir, out, lo, hi, options, step):
     return S.analyse_half(engine, run_dir, out, lo, hi, options)
 
 
+def cut_run(engine, run, rd, work, n_pieces):
+    """The run's record: its turnover time and its pieces (piece_record)."""
+    whole = S.read_json(os.path.join(rd, "analysis", "summary.json"))
+    t0, t1 = whole["steady_state"]["t_start_s"], whole["steady_state"]["t_end_s"]
+    dis = whole["discharge"]
+    options = S.same_regions(whole.get("options") or {})
+    step = whole["snapshots"]["interval_s"]
+    edges = [round(t0 + (t1 - t0) * k / n_pieces, 6) for k in range(n_pieces + 1)]
+    os.makedirs(os.path.join(work, run), exist_ok=True)
+    pieces = [piece_record(lo, hi, analyse_piece(engine, rd, os.path.join(work, run, f"p{k:02d}"),
+                                                 lo, hi, options, step))
+              for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
+    return {"run": run, "window_s": [t0, t1],
+            "turnover_s": dis["mean_in_hopper"] / dis["rate_grains_per_s"],
+            "options": options, "pieces": pieces}
+
+
+def write_json(path, data):
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path + ".tmp", "w") as f:
+        json.dump(data, f, indent=1)
+        f.write("\n")
+    os.replace(path + ".tmp", path)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     S.common_args(ap, "drift", "drift.md", per_run_rows=False)
+    ap.add_argument("--archive", default=os.path.join("docs", "paper", "data"),
+                    help="where each run's drift.json is kept and read back from")
     ap.add_argument("--pieces", type=int, default=8, help="pieces per steady window (>= 4)")
     a = ap.parse_args()
     if a.pieces < 4:
         sys.exit(f"drift: --pieces {a.pieces}: a relaxation fit needs at least 4 pieces")
-    results = {}
     for run, rd in S.run_dirs(a.results, a.runs, "drift"):
-        whole = S.read_json(os.path.join(rd, "analysis", "summary.json"))
-        t0, t1 = whole["steady_state"]["t_start_s"], whole["steady_state"]["t_end_s"]
-        dis = whole["discharge"]
-        turnover_s = dis["mean_in_hopper"] / dis["rate_grains_per_s"]
-        options = S.same_regions(whole.get("options") or {})
-        edges = [round(t0 + (t1 - t0) * k / a.pieces, 6) for k in range(a.pieces + 1)]
-        os.makedirs(os.path.join(a.work, run), exist_ok=True)
-        step = whole["snapshots"]["interval_s"]
-        pieces = [(lo, hi, analyse_piece(a.engine, rd, os.path.join(a.work, run, f"p{k:02d}"),
-                                         lo, hi, options, step))
-                  for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
-        t = [0.5 * (lo + hi) - t0 for lo, hi, _ in pieces]
-        fits = {name: fit_series(t, [S.get(s, vp) for _, _, s in pieces],
-                                 [S.get(s, ep) for _, _, s in pieces])
-                for name, vp, ep in SERIES}
-        results[run] = (pieces, fits, turnover_s)
-        print(f"drift: {run} done ({(t1 - t0) / turnover_s:.2f} turnovers)", file=sys.stderr)
-    if not results:
-        sys.exit("drift: no run with snapshots to cut")
-    png = figure(results, a.out)
+        record = cut_run(a.engine, run, rd, a.work, a.pieces)
+        write_json(os.path.join(a.archive, run, "drift.json"), record)
+        print(f"drift: {run} done ({(record['window_s'][1] - record['window_s'][0]) / record['turnover_s']:.2f} turnovers)",
+              file=sys.stderr)
+    records = {}
+    if os.path.isdir(a.archive):
+        for run in sorted(os.listdir(a.archive)):
+            path = os.path.join(a.archive, run, "drift.json")
+            if os.path.isfile(path):
+                records[run] = S.read_json(path)
+    if not records:
+        sys.exit(f"drift: no run cut and no drift.json under {a.archive}")
+    all_fits = {run: fits_of(rec) for run, rec in records.items()}
+    png = figure(records, all_fits, a.out)
     lines = [
         "# Drift: each case's steady window piece by piece",
         "",
-        "Written by `workflow/scripts/drift.py` (each piece analysed on its own over the regions "
-        "of the whole window, the study's options; 'fast' preset). Time in turnovers = time "
-        "since the window's start x rate / grains in the hopper.",
+        "Written by `workflow/scripts/drift.py` from `data/<run>/drift.json` (each piece analysed "
+        "on its own over the regions of the whole window, the study's options; 'fast' preset). "
+        "Time in turnovers = time since the window's start x rate / grains in the hopper.",
         "",
         "| run | piece (s) | turnovers (mid) | n_w | n_c | I_MF | W (grains/s) |",
         "|---|---|---|---|---|---|---|",
     ]
-    for run, (pieces, fits, turnover_s) in sorted(results.items()):
-        lines += piece_rows(run, pieces, fits, turnover_s)
+    for run, record in records.items():
+        lines += piece_rows(run, record)
     lines += [
         "",
         "Fits over the pieces, weighted by their errors (chi2/dof in brackets; errors scaled by "
@@ -219,8 +263,8 @@ def main():
         "| run | exponent | constant | line (slope) | relaxation |",
         "|---|---|---|---|---|",
     ]
-    for run, (pieces, fits, turnover_s) in sorted(results.items()):
-        lines += fit_rows(run, fits, turnover_s)
+    for run, record in records.items():
+        lines += fit_rows(run, all_fits[run], record["turnover_s"])
     lines += ["", f"Figure: `{png}`."]
     S.write_table(a.out, lines)
 
