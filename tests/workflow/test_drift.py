@@ -7,7 +7,8 @@
   constant below 3, and the relaxation not claiming a measured tau with an n_inf away from 2.5;
 - the distance to the paper's range: 0 inside, (v - 2.176) / e above, (v - 1.868) / e below;
 - the page from the archive alone (no run with snapshots, as on another machine): every run's
-  drift.json gives its rows and fits, and the figure is written."""
+  drift.json gives its rows and fits, the figure is written, and a run whose archived case is
+  now analysed over another window is marked stale."""
 import json
 import os
 import re
@@ -39,6 +40,10 @@ def page_from_archive(rng):
             os.makedirs(os.path.join(tmp, "data", run))
             with open(os.path.join(tmp, "data", run, "drift.json"), "w") as f:
                 json.dump({"run": run, "window_s": [1, 33], "turnover_s": 32.0, "pieces": pieces}, f)
+        # a1's archived case is still analysed over the window it was cut from; a2's is not.
+        for run, window in (("a1_D8R__fast", (1, 33)), ("a2_D8R__fast", (1, 40))):
+            with open(os.path.join(tmp, "data", run, "summary.json"), "w") as f:
+                json.dump({"steady_state": {"t_start_s": window[0], "t_end_s": window[1]}}, f)
         out = os.path.join(tmp, "page", "drift.md")
         script = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "workflow",
                               "scripts", "drift.py")
@@ -49,8 +54,10 @@ def page_from_archive(rng):
             return [f"drift.py from the archive failed: {r.stderr}"]
         page = open(out).read()
         for run in ("a1_D8R__fast", "a2_D8R__fast"):
-            if page.count(f"| {run} |") != 3:  # its first piece row and its two fit rows
-                failures.append(f"page rows of {run}: {page.count(f'| {run} |')}, want 3")
+            if page.count(f"| {run} |") + page.count(f"| {run} (stale) |") != 3:
+                failures.append(f"page rows of {run}: want its first piece row and 2 fit rows")
+        if "| a2_D8R__fast (stale) |" not in page or "a1_D8R__fast (stale)" in page:
+            failures.append("a2 (window now 1-40 s) should be marked stale, a1 not:\n" + page)
         if not os.path.isfile(os.path.join(tmp, "page", "drift.png")):
             failures.append("drift.png not written")
         for run, truth in (("a1_D8R__fast", 2.2), ("a2_D8R__fast", 2.6)):

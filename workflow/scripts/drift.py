@@ -210,6 +210,19 @@ def cut_run(engine, run, rd, work, n_pieces):
             "options": options, "pieces": pieces}
 
 
+def stale_note(summary_path, record):
+    """Why the record no longer describes the archived case (its window changed since it was
+    cut), or None."""
+    if not os.path.isfile(summary_path):
+        return None
+    st = S.read_json(summary_path).get("steady_state", {})
+    now = [st.get("t_start_s"), st.get("t_end_s")]
+    if None in now or all(abs(x - y) < 1e-6 for x, y in zip(now, record["window_s"])):
+        return None
+    return (f"cut from the window {record['window_s'][0]:g}-{record['window_s'][1]:g} s, but the "
+            f"archived case is now analysed over {now[0]:g}-{now[1]:g} s: run drift.py on it again")
+
+
 def write_json(path, data):
     os.makedirs(os.path.dirname(path), exist_ok=True)
     with open(path + ".tmp", "w") as f:
@@ -238,6 +251,10 @@ def main():
             path = os.path.join(a.archive, run, "drift.json")
             if os.path.isfile(path):
                 records[run] = S.read_json(path)
+                stale = stale_note(os.path.join(a.archive, run, "summary.json"), records[run])
+                if stale:
+                    print(f"drift: {run}: {stale}", file=sys.stderr)
+                    records[run]["stale"] = stale
     if not records:
         sys.exit(f"drift: no run cut and no drift.json under {a.archive}")
     all_fits = {run: fits_of(rec) for run, rec in records.items()}
@@ -253,7 +270,7 @@ def main():
         "|---|---|---|---|---|---|---|",
     ]
     for run, record in records.items():
-        lines += piece_rows(run, record)
+        lines += piece_rows(run + (" (stale)" if record.get("stale") else ""), record)
     lines += [
         "",
         "Fits over the pieces, weighted by their errors (chi2/dof in brackets; errors scaled by "
@@ -265,6 +282,8 @@ def main():
     ]
     for run, record in records.items():
         lines += fit_rows(run, all_fits[run], record["turnover_s"])
+    lines += [f"\n{run} is stale: {rec['stale']}." for run, rec in records.items()
+              if rec.get("stale")]
     lines += ["", f"Figure: `{png}`."]
     S.write_table(a.out, lines)
 
