@@ -161,14 +161,19 @@ def figure(records, all_fits, out_md):
             line = ax.errorbar(t / turnover_s, [p[name] for p in pieces],
                                [p[name + "_err"] for p in pieces], marker="o", ms=3, lw=0,
                                elinewidth=1, label=run.split("__")[0])
+            # The relaxation where its tau is measured, else the constant, over the pieces'
+            # span only (an unmeasured tau can put a curve far off the data before them).
             rel = all_fits[run][name].get("relaxation")
-            if rel:
-                tt = np.linspace(0, t[-1], 100)
-                ax.plot(tt / turnover_s, relax(tt, rel["n_inf"], rel["amp"], rel["tau_s"]),
-                        color=line[0].get_color(), lw=1)
+            tt = np.linspace(t[0], t[-1], 100)
+            if rel and rel["tau_measured"]:
+                yy = relax(tt, rel["n_inf"], rel["amp"], rel["tau_s"])
+            else:
+                yy = np.full_like(tt, all_fits[run][name]["constant"]["n"])
+            ax.plot(tt / turnover_s, yy, color=line[0].get_color(), lw=1)
         ax.set_xlabel("time since the window's start (turnovers)")
         ax.set_ylabel(name)
-        ax.set_title(f"{name} piece by piece, relaxation fits ('fast' preset)")
+        ax.set_title(f"{name} by piece; line: relaxation if tau measured, else mean "
+                     "('fast' preset)", fontsize=10)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     path = os.path.splitext(out_md)[0] + ".png"
