@@ -15,7 +15,6 @@ run whose snapshots are gone (another machine) keeps its rows. A piece already a
 (WORK/<run>/pNN/ over the same window) is not analysed again.
 """
 import argparse
-import json
 import math
 import os
 import sys
@@ -25,12 +24,13 @@ from scipy.optimize import curve_fit
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import stationarity as S  # noqa: E402  (the same analysis of a window over the same regions)
+from run_case import write_json_atomically  # noqa: E402
 
 PAPER_N = (1.868, 2.176)  # the paper's range of exponents (Results)
-SERIES = (("n_w", ("fits", "wall", "n"), ("fits", "wall", "n_err")),
-          ("n_c", ("fits", "center", "n"), ("fits", "center", "n_err")))
-EXTRA = (("I_MF", ("mass_flow_index", "value"), ("mass_flow_index", "error")),
-         ("W", ("discharge", "rate_grains_per_s"), ("discharge", "rate_grains_per_s_err")))
+# stationarity.py's observables by short name (n_c, n_w, I_MF, W): (value path, error path)
+PATHS = {label.split()[0]: (vp, ep) for label, vp, ep in S.OBSERVABLES}
+SERIES = ("n_w", "n_c")  # what is fitted against time
+COLUMNS = SERIES + ("I_MF", "W")  # a piece's cells on the page
 
 
 def relax(t, n_inf, amp, tau):
@@ -97,7 +97,7 @@ def paper_distance(v, e):
 def piece_record(lo, hi, summary):
     """What the page needs of one piece's analysis: its window and each value with its error."""
     rec = {"t_start_s": lo, "t_end_s": hi}
-    for name, vp, ep in SERIES + EXTRA:
+    for name, (vp, ep) in PATHS.items():
         rec[name], rec[name + "_err"] = S.get(summary, vp), S.get(summary, ep)
     return rec
 
@@ -106,7 +106,7 @@ def fits_of(record):
     pieces = record["pieces"]
     t = [0.5 * (p["t_start_s"] + p["t_end_s"]) - pieces[0]["t_start_s"] for p in pieces]
     return {name: fit_series(t, [p[name] for p in pieces], [p[name + "_err"] for p in pieces])
-            for name, _, _ in SERIES}
+            for name in SERIES}
 
 
 def piece_rows(run, record):
@@ -114,7 +114,7 @@ def piece_rows(run, record):
     pieces, turnover_s = record["pieces"], record["turnover_s"]
     for k, p in enumerate(pieces):
         mid = 0.5 * (p["t_start_s"] + p["t_end_s"]) - pieces[0]["t_start_s"]
-        cells = [S.fmt(p[name], p[name + "_err"]) for name, _, _ in SERIES + EXTRA]
+        cells = [S.fmt(p[name], p[name + "_err"]) for name in COLUMNS]
         rows.append(f"| {run if k == 0 else ''} | {p['t_start_s']:.2f}-{p['t_end_s']:.2f} | "
                     f"{mid / turnover_s:.2f} | " + " | ".join(cells) + " |")
     return rows
@@ -122,7 +122,7 @@ def piece_rows(run, record):
 
 def fit_rows(run, fits, turnover_s):
     rows = []
-    for name, _, _ in SERIES:
+    for name in SERIES:
         f = fits[name]
         c = f["constant"]
         line = f.get("line")
@@ -152,7 +152,7 @@ def figure(records, all_fits, out_md):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), sharex=True)
-    for ax, (name, _, _) in zip(axes, SERIES):
+    for ax, name in zip(axes, SERIES):
         ax.axhspan(*PAPER_N, color="0.85", label="the paper's range")
         for run, record in sorted(records.items()):
             pieces, turnover_s = record["pieces"], record["turnover_s"]
@@ -184,20 +184,6 @@ def figure(records, all_fits, out_md):
     return os.path.basename(path)
 
 
-def analyse_piece(engine, run_dir, out, lo, hi, options, step):
-    """The piece's analysis, reused when one is there whose window starts and ends within a
-    snapshot interval of lo and hi (the analysis starts at the first snapshot at or after lo,
-    so its recorded window need not be lo-hi to the digit)."""
-    summary = os.path.join(out, "summary.json")
-    if os.path.isfile(summary):
-        s = S.read_json(summary)
-        st = s.get("steady_state", {})
-        if (abs(st.get("t_start_s", -1) - lo) <= step * 1.001
-                and abs(st.get("t_end_s", -1) - hi) <= step * 1.001):
-            return s
-    return S.analyse_half(engine, run_dir, out, lo, hi, options)
-
-
 def cut_run(engine, run, rd, work, n_pieces):
     """The run's record: its turnover time and its pieces (piece_record)."""
     whole = S.read_json(os.path.join(rd, "analysis", "summary.json"))
@@ -207,8 +193,9 @@ def cut_run(engine, run, rd, work, n_pieces):
     step = whole["snapshots"]["interval_s"]
     edges = [round(t0 + (t1 - t0) * k / n_pieces, 6) for k in range(n_pieces + 1)]
     os.makedirs(os.path.join(work, run), exist_ok=True)
-    pieces = [piece_record(lo, hi, analyse_piece(engine, rd, os.path.join(work, run, f"p{k:02d}"),
-                                                 lo, hi, options, step))
+    tol = 1.001 * step  # the edges are off the snapshot grid (analyse_half)
+    pieces = [piece_record(lo, hi, S.analyse_half(engine, rd, os.path.join(work, run, f"p{k:02d}"),
+                                                  lo, hi, options, start_tol=tol, end_tol=tol))
               for k, (lo, hi) in enumerate(zip(edges[:-1], edges[1:]))]
     return {"run": run, "window_s": [t0, t1],
             "turnover_s": dis["mean_in_hopper"] / dis["rate_grains_per_s"],
@@ -228,14 +215,6 @@ def stale_note(summary_path, record):
             f"archived case is now analysed over {now[0]:g}-{now[1]:g} s: run drift.py on it again")
 
 
-def write_json(path, data):
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path + ".tmp", "w") as f:
-        json.dump(data, f, indent=1)
-        f.write("\n")
-    os.replace(path + ".tmp", path)
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     S.common_args(ap, "drift", "drift.md", per_run_rows=False)
@@ -247,7 +226,7 @@ def main():
         sys.exit(f"drift: --pieces {a.pieces}: a relaxation fit needs at least 4 pieces")
     for run, rd in S.run_dirs(a.results, a.runs, "drift"):
         record = cut_run(a.engine, run, rd, a.work, a.pieces)
-        write_json(os.path.join(a.archive, run, "drift.json"), record)
+        write_json_atomically(os.path.join(a.archive, run, "drift.json"), record)
         print(f"drift: {run} done ({(record['window_s'][1] - record['window_s'][0]) / record['turnover_s']:.2f} turnovers)",
               file=sys.stderr)
     records = {}

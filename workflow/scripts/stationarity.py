@@ -39,12 +39,16 @@ def read_json(path):
         return json.load(f)
 
 
-def analyse_half(engine, run_dir, out, t0, t1, options):
+def analyse_half(engine, run_dir, out, t0, t1, options, start_tol=1e-6, end_tol=0.01):
+    """The analysis of run_dir over t0-t1 into out, reused when out holds one whose window
+    starts within start_tol and ends within end_tol of them (s; the analysis starts at the first
+    snapshot at or after t0, so an edge off the snapshot grid wants a tolerance of an interval)."""
     summary = os.path.join(out, "summary.json")
     if os.path.isfile(summary):
         s = read_json(summary)
         st = s.get("steady_state", {})
-        if abs(st.get("t_start_s", -1) - t0) < 1e-6 and abs(st.get("t_end_s", -1) - t1) < 0.01:
+        if (abs(st.get("t_start_s", -1) - t0) <= start_tol
+                and abs(st.get("t_end_s", -1) - t1) <= end_tol):
             return s
     cmd = [engine, "analyze", run_dir, "--t-start", repr(t0), "--t-end", repr(t1), "--out", out]
     cmd += options
