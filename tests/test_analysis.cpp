@@ -631,6 +631,87 @@ TEST(AnalysisStage, ProfilesFitTheExponentsAndTheLocalMassFlowIndex) {
 // The regions of the in-memory stage tests: a 60-degree cone (phi_w = 30 deg from the axis),
 // z_o = 0.04 m, d = 1 cm, centre and wall regions 1 d wide, orifice region 2 cm high.
 namespace {
+// The block jackknife of the exponent (docs/analysis.md, "Power-law fits"), by Monte Carlo over
+// 100 windows of 320 units: 20 bins of 1 cm from rho = 0.05 m, 5 samples per bin and unit with
+// 5 % independent noise, and an exponent 2 + delta that wanders as a whole: delta ~ N(0, s) is
+// redrawn every 20 units (16 independent values per window, the pivot at rho = 0.12 m so the
+// mean speed stays put). The truth is the scatter of the fitted n over the windows; with
+// s = 0.05 it is about 0.05 / 4. The jackknife over the 16 batches must match it (RMS within
+// 25 %: the truth from 100 windows is known to 7 %, the mean jackknife variance to 3 %), while
+// the fit's own error, blind to a coherent tilt, falls short of half of it. With s = 0 (noise
+// alone) jackknife and fit agree with the truth alike.
+TEST(AnalysisStage, JackknifeSeesAnExponentThatWandersAsAWhole) {
+  std::mt19937 rng(5);
+  std::normal_distribution<double> N(0, 1);
+  const int bins = 20, units = 320, per_batch = 20, windows = 100;
+  for (const double s : {0.05, 0.0}) {
+    SCOPED_TRACE(s);
+    double sum_n = 0, sum_n2 = 0, sum_jk2 = 0, sum_fit2 = 0;
+    for (int r = 0; r < windows; ++r) {
+      ProfileAccumulator c(0.05, 0.01, bins);
+      c.set_batches(units / per_batch);
+      double delta = 0;
+      for (int u = 0; u < units; ++u) {
+        if (u % per_batch == 0) {
+          delta = s * N(rng);
+          c.set_batch(u / per_batch);
+        }
+        for (int i = 0; i < bins; ++i) {
+          const double rho = c.rho_mid(i);
+          for (int q = 0; q < 5; ++q)
+            c.add(rho, 0.1 * std::pow(rho / 0.12, -(2 + delta)) * (1 + 0.05 * N(rng)));
+        }
+        c.close_unit();
+      }
+      const ProfileAccumulator w = c;
+      const Profiles p = build_profiles(c, w, std::vector<RatioOfMeans>(bins), 20, 0.07, 0.2);
+      ASSERT_TRUE(p.fit_c.ok);
+      ASSERT_EQ(p.fit_c.jackknife_blocks, 16);
+      ASSERT_TRUE(std::isfinite(p.fit_c.n_err_jackknife));
+      EXPECT_EQ(p.fit_c.n_err, std::max(p.fit_c.n_err_fit, p.fit_c.n_err_jackknife));
+      sum_n += p.fit_c.n;
+      sum_n2 += p.fit_c.n * p.fit_c.n;
+      sum_jk2 += p.fit_c.n_err_jackknife * p.fit_c.n_err_jackknife;
+      sum_fit2 += p.fit_c.n_err_fit * p.fit_c.n_err_fit;
+    }
+    const double mean = sum_n / windows;
+    const double truth = std::sqrt((sum_n2 - windows * mean * mean) / (windows - 1));
+    const double jk = std::sqrt(sum_jk2 / windows), fit = std::sqrt(sum_fit2 / windows);
+    EXPECT_NEAR(mean, 2.0, 4 * truth / std::sqrt(double(windows)));
+    EXPECT_NEAR(jk / truth, 1.0, 0.25) << "jackknife " << jk << ", truth " << truth;
+    if (s > 0) {
+      EXPECT_NEAR(truth, s / 4, 0.3 * s / 4);
+      EXPECT_LT(fit, 0.5 * truth) << "fit " << fit << ", truth " << truth;
+    } else {
+      EXPECT_NEAR(fit / truth, 1.0, 0.25) << "fit " << fit << ", truth " << truth;
+    }
+  }
+}
+
+// The leave-one-out means: each batch's samples come out of the bin's pooled mean exactly.
+TEST(AnalysisStage, LeaveOutMeansDropOneBatch) {
+  ProfileAccumulator c(0.0, 1.0, 2);
+  c.set_batches(3);
+  const double q[3][2] = {{1, 10}, {2, 20}, {6, 60}};  // batch b adds q[b][i] to bin i twice
+  for (int b = 0; b < 3; ++b) {
+    c.set_batch(b);
+    for (int i = 0; i < 2; ++i)
+      for (int k = 0; k < 2; ++k) c.add(i + 0.5, q[b][i]);
+    c.close_unit();
+  }
+  for (int b = 0; b < 3; ++b) {
+    const std::vector<double> m = c.leave_out_means(b, 1);
+    for (int i = 0; i < 2; ++i) {
+      double sum = 0;
+      for (int o = 0; o < 3; ++o) sum += o == b ? 0 : q[o][i];
+      EXPECT_DOUBLE_EQ(m[i], sum / 2) << "batch " << b << " bin " << i;
+    }
+  }
+  // Bins below min_samples (6 here) and batches out of range are NaN.
+  EXPECT_TRUE(std::isnan(c.leave_out_means(0, 7)[0]));
+  EXPECT_TRUE(std::isnan(c.leave_out_means(3, 1)[0]));
+}
+
 Regions stage_regions() {
   Regions R;
   R.z_o = 0.04;
@@ -690,11 +771,24 @@ TEST(AnalysisStage, BinningCountsEachGrainWhereItBelongs) {
   for (const char* quantity : {"speed", "velocity"}) {
     SCOPED_TRACE(quantity);
     visits = 0;
-    const Binned bn = bin_steady(source, 2, 10, 10, R, g, quantity, 2);
+    const Binned bn = bin_steady(source, 2, 10, 10, R, g, quantity, 2, 4);
     const bool velocity = std::string(quantity) == "velocity";
     EXPECT_EQ(visits, velocity ? 16 : 8);  // the velocity takes a pass for the directions
     EXPECT_EQ(bn.units, 4);
     EXPECT_TRUE(bn.warnings.empty());
+    // 8 snapshots in 4 jackknife batches of 2: every batch holds a quarter of each bin, and
+    // (the snapshots being identical) leaving one out keeps the mean.
+    EXPECT_EQ(bn.jackknife_blocks, 4);
+    for (int b = 0; b < 4; ++b) {
+      const std::vector<double> m = bn.prof_c.leave_out_means(b, 1);
+      for (int i = 0; i < 20; ++i)
+        EXPECT_NEAR(m[i], bn.prof_c.bin(i).mean(), 1e-12 * bn.prof_c.bin(i).mean()) << i;
+    }
+    // More batches than snapshots: no jackknife, and a warning that says so.
+    const Binned few = bin_steady(source, 2, 10, 10, R, g, quantity, 2, 16);
+    EXPECT_EQ(few.jackknife_blocks, 0);
+    ASSERT_EQ(few.warnings.size(), 1u);
+    EXPECT_NE(few.warnings[0].find("jackknife"), std::string::npos);
     for (int i = 0; i < 20; ++i) {
       const double v = v_of(0.045 + 0.01 * i);
       EXPECT_EQ(bn.prof_c.bin(i).count(), 16.0) << "bin " << i;
@@ -999,7 +1093,30 @@ TEST_F(AnalysisSynthetic, PowerLawExponentsAreTwo) {
     EXPECT_GT(e, 0.0) << which;
     EXPECT_LT(e, 0.05) << which;
     EXPECT_GE(f[which]["points"].get<int>(), 8) << which;
+    // The jackknife over 16 batches is reported, and n_err is the larger of it and the fit's
+    // error. (Here the grains drift slowly through the bins, so which grains sample a bin is
+    // correlated over many snapshots and the jackknife comes out 1.5-2.6 times the fit's.)
+    EXPECT_EQ(f[which]["jackknife_blocks"].get<int>(), 16) << which;
+    const double jk = f[which]["n_err_jackknife"].get<double>();
+    const double fit = f[which]["n_err_fit"].get<double>();
+    EXPECT_GT(jk, 0.0) << which;
+    EXPECT_DOUBLE_EQ(e, std::max(jk, fit)) << which;
   }
+}
+
+TEST_F(AnalysisSynthetic, JackknifeBlocksOutOfRangeIsRefusedBeforeAnyOutput) {
+  AnalyzeOptions o;
+  o.dir = run_->dir;
+  o.out_dir = run_->dir + "/analysis_bad_jackknife";
+  o.plots = false;
+  o.jackknife_blocks = 2;
+  try {
+    analyze(o);
+    FAIL() << "no error";
+  } catch (const AnalysisError& e) {
+    EXPECT_NE(std::string(e.what()).find("--jackknife-blocks 2"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(o.out_dir));
 }
 
 TEST_F(AnalysisSynthetic, LocalMassFlowIndexMatchesWallFactor) {

@@ -68,6 +68,10 @@ void check_options(const AnalyzeOptions& o) {
                         o.quantity + "\"");
   if (o.min_samples < 1) throw AnalysisError("--min-samples must be at least 1");
   if (o.error_block < 1) throw AnalysisError("--error-block must be at least 1");
+  if (o.jackknife_blocks != 0 && (o.jackknife_blocks < 4 || o.jackknife_blocks > 1024))
+    throw AnalysisError("--jackknife-blocks " + std::to_string(o.jackknife_blocks) +
+                        ": must be 0 (no jackknife) or 4 to 1024 batches; fewer than 4 leave "
+                        "the error itself uncertain by more than 40 %");
 }
 
 RunInfo read_hopper_run(const std::string& dir) {
@@ -180,8 +184,9 @@ AnalysisResult analyze(const AnalyzeOptions& o) {
   const Ranges rg =
       noting(find_ranges(o, H, R, {p1.surf_c, p1.surf_w, p1.rho_top, p1.coarse, win.k0, win.k1}),
              warnings);
-  const Binned bn = noting(
-      bin_steady(source, win.k0, win.k1, p1.t.size(), R, rg, o.quantity, o.error_block), warnings);
+  const Binned bn = noting(bin_steady(source, win.k0, win.k1, p1.t.size(), R, rg, o.quantity,
+                                      o.error_block, o.jackknife_blocks),
+                           warnings);
 
   const std::string out = make_output_dir(o.dir, o.out_dir);
   const auto path = [&](const char* name) { return (fs::path(out) / name).string(); };

@@ -54,6 +54,9 @@ struct AnalyzeOptions {
 
   int min_samples = 20;  // cells/bins with fewer grain samples are marked, not used
   int error_block = 1;   // snapshots per unit of the between-unit standard error
+  // Consecutive batches of the steady window for the block jackknife of the power-law
+  // exponents (0: none, the fit's scaled error alone).
+  int jackknife_blocks = 16;
   // "speed" = <|v|>; "velocity" = |<v>| (the paper's: the modulus of the mean velocity of a
   // cell's or bin's grains); "radial" = <-v_rho> (towards the vertex)
   std::string quantity = "speed";

@@ -90,8 +90,8 @@ void close_unit(Binned& b, int prof_bins) {
 }  // namespace
 
 Binned bin_steady(const SnapshotSource& source, std::size_t k0, std::size_t k1, std::size_t S,
-                  const Regions& R, const Ranges& rg, const std::string& quantity,
-                  int error_block) {
+                  const Regions& R, const Ranges& rg, const std::string& quantity, int error_block,
+                  int jackknife_blocks) {
   const PolarGrid& grid = rg.grid;
   const int prof_bins = rg.prof_bins;
   Binned out{FieldAccumulator(grid),
@@ -103,7 +103,19 @@ Binned bin_steady(const SnapshotSource& source, std::size_t k0, std::size_t k1, 
              std::vector<RatioOfMeans>(prof_bins),
              std::vector<double>(S, kNaN),
              0,
+             0,
              {}};
+  // Jackknife batches: snapshot k of the window goes to batch (k - k0) B / (k1 - k0), so the
+  // batches are consecutive and differ in length by at most one snapshot.
+  const std::size_t window = k1 > k0 ? k1 - k0 : 0;
+  const int B = window >= std::size_t(std::max(jackknife_blocks, 0)) ? jackknife_blocks : 0;
+  if (jackknife_blocks > 0 && B == 0)
+    out.warnings.push_back("fewer snapshots in the steady window than jackknife blocks (" +
+                           std::to_string(jackknife_blocks) +
+                           "): the fits' errors are theirs alone");
+  out.jackknife_blocks = B;
+  out.prof_c.set_batches(B);
+  out.prof_w.set_batches(B);
   // Quantity "velocity", the paper's |<v>| (the modulus of the mean velocity of a cell's or a
   // bin's grains): a first pass over the window finds the mean direction u of every field cell,
   // profile bin and Mass Flow Index region; each grain then counts with its velocity along its
@@ -117,6 +129,11 @@ Binned bin_steady(const SnapshotSource& source, std::size_t k0, std::size_t k1, 
   }
   int in_unit = 0;
   source(k0, k1, [&](std::size_t k, const Snapshot& s) {
+    if (B > 0) {
+      const int b = static_cast<int>((k - k0) * std::size_t(B) / window);
+      out.prof_c.set_batch(b);
+      out.prof_w.set_batch(b);
+    }
     double bsum = 0, bn = 0;
     for (std::size_t i = 0; i < s.size(); ++i) {
       if (s.position[i].z < R.z_o) continue;

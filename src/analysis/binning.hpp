@@ -1,7 +1,8 @@
 // Analysis stage: pass 2, the binning of the steady snapshots (docs/analysis.md, stage 5). Every
 // grain above the orifice plane counts in its (rho, phi) field cell, in the centre and wall
 // profiles where it is within their widths, in the Mass Flow Index regions, and in the bulk
-// speed series; accumulators close an error unit every `error_block` snapshots.
+// speed series; accumulators close an error unit every `error_block` snapshots, and the profiles
+// also keep `jackknife_blocks` consecutive batches of the window for the jackknife of the fits.
 #pragma once
 
 #include <cstddef>
@@ -25,6 +26,7 @@ struct Binned {
   std::vector<RatioOfMeans> lmf_ratio;  // per profile bin, wall over centre
   std::vector<double> bulk_speed;       // m/s per snapshot (NaN outside the window)
   long units = 0;                       // error units closed
+  int jackknife_blocks = 0;             // batches the profiles kept (0: too few snapshots)
   std::vector<std::string> warnings;
 };
 
@@ -33,6 +35,7 @@ struct Binned {
 // velocity along its cell's, bin's or region's mean direction over the window). S: snapshots in
 // the run (bulk_speed's length).
 Binned bin_steady(const SnapshotSource& source, std::size_t k0, std::size_t k1, std::size_t S,
-                  const Regions& R, const Ranges& g, const std::string& quantity, int error_block);
+                  const Regions& R, const Ranges& g, const std::string& quantity, int error_block,
+                  int jackknife_blocks);
 
 }  // namespace hf::analysis

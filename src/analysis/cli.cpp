@@ -89,6 +89,9 @@ void register_analysis_commands(CLI::App& app) {
   an->add_option("--error-block", A->o.error_block,
                  "consecutive snapshots per unit of the standard errors (default 1)")
       ->check(CLI::PositiveNumber);
+  an->add_option("--jackknife-blocks", A->o.jackknife_blocks,
+                 "consecutive batches of the steady window for the block jackknife of the "
+                 "exponents' errors; 0 = none, the fit's error alone (default 16)");
   an->add_option("--quantity", A->o.quantity,
                  "analysed quantity: speed = <|v|>, the mean speed (default); velocity = |<v>|, "
                  "the modulus of the mean velocity (the paper's); radial = <-v_rho>")

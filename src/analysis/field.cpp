@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 namespace hf::analysis {
 
@@ -75,7 +76,32 @@ int ProfileAccumulator::bin_of(double rho) const {
 
 void ProfileAccumulator::add(double rho, double q) {
   const int i = bin_of(rho);
-  if (i >= 0) acc_[i].add(q);
+  if (i < 0) return;
+  acc_[i].add(q);
+  if (batch_ >= 0 && batch_ < batches_) {
+    const std::size_t k = std::size_t(batch_) * acc_.size() + std::size_t(i);
+    batch_sum_[k] += q;
+    batch_count_[k] += 1;
+  }
+}
+
+void ProfileAccumulator::set_batches(int count) {
+  batches_ = std::max(0, count);
+  batch_ = -1;
+  batch_sum_.assign(std::size_t(batches_) * acc_.size(), 0.0);
+  batch_count_.assign(batch_sum_.size(), 0.0);
+}
+
+std::vector<double> ProfileAccumulator::leave_out_means(int b, double min_samples) const {
+  std::vector<double> m(acc_.size(), std::numeric_limits<double>::quiet_NaN());
+  if (b < 0 || b >= batches_) return m;
+  for (std::size_t i = 0; i < acc_.size(); ++i) {
+    const double N = acc_[i].count();
+    const std::size_t k = std::size_t(b) * acc_.size() + i;
+    const double n = N - batch_count_[k];
+    if (N >= min_samples && n > 0) m[i] = (acc_[i].sum() - batch_sum_[k]) / n;
+  }
+  return m;
 }
 
 void ProfileAccumulator::close_unit() {

@@ -67,6 +67,14 @@ class ProfileAccumulator {
   ProfileAccumulator(double rho_lo, double drho, int bins);
   void add(double rho, double q);
   void close_unit();
+  // Jackknife batches: the window cut into `count` consecutive batches (0 = none); samples
+  // added after set_batch(b) also count in batch b's per-bin sums.
+  void set_batches(int count);
+  void set_batch(int b) { batch_ = b; }
+  int batches() const { return batches_; }
+  // Per bin, the mean over every sample outside batch b (NaN where the whole window has fewer
+  // than min_samples samples or nothing is left).
+  std::vector<double> leave_out_means(int b, double min_samples) const;
   // Bin of rho, or -1 outside the profile.
   int bin_of(double rho) const;
   int bins() const { return static_cast<int>(acc_.size()); }
@@ -78,6 +86,8 @@ class ProfileAccumulator {
  private:
   double rho_lo_, drho_;
   std::vector<RatioAccumulator> acc_;
+  int batches_ = 0, batch_ = -1;
+  std::vector<double> batch_sum_, batch_count_;  // [batch * bins + bin]
 };
 
 }  // namespace hf::analysis

@@ -76,13 +76,34 @@ PowerLawFit fit_power_law(const std::vector<double>& rho, const std::vector<doub
   f.n = -beta(1);
   f.a = std::exp(beta(0));
   f.n_err_unscaled = p.weighted ? std::sqrt(cov(1, 1)) : std::sqrt(cov(1, 1) * scale);
-  f.n_err = std::sqrt(cov(1, 1) * scale);
+  f.n_err_fit = f.n_err = std::sqrt(cov(1, 1) * scale);
   f.a_err = f.a * std::sqrt(cov(0, 0) * scale);
   f.rho_min = std::exp(*std::min_element(p.x.begin(), p.x.end()));
   f.rho_max = std::exp(*std::max_element(p.x.begin(), p.x.end()));
   f.sigma_from_2 = f.n_err > 0 ? (f.n - 2.0) / f.n_err : 0.0;
   f.ok = true;
   return f;
+}
+
+void add_jackknife(PowerLawFit& f, const std::vector<double>& rho,
+                   const std::vector<std::vector<double>>& leave_out,
+                   const std::vector<double>& v_err, double rho_min, double rho_max) {
+  const int B = static_cast<int>(leave_out.size());
+  if (!f.ok || B < 2) return;
+  std::vector<double> n(B);
+  for (int b = 0; b < B; ++b) {
+    const PowerLawFit fb = fit_power_law(rho, leave_out[b], v_err, rho_min, rho_max);
+    if (!fb.ok) return;
+    n[b] = fb.n;
+  }
+  double mean = 0;
+  for (double x : n) mean += x / B;
+  double ss = 0;
+  for (double x : n) ss += (x - mean) * (x - mean);
+  f.n_err_jackknife = std::sqrt(double(B - 1) / B * ss);
+  f.jackknife_blocks = B;
+  f.n_err = std::max(f.n_err_fit, f.n_err_jackknife);
+  f.sigma_from_2 = f.n_err > 0 ? (f.n - 2.0) / f.n_err : 0.0;
 }
 
 std::vector<double> local_exponent(const std::vector<double>& rho, const std::vector<double>& v,

@@ -1,6 +1,7 @@
 // Power-law fits v = a rho^-n by weighted linear least squares in log-log space (Eigen).
 #pragma once
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -13,8 +14,15 @@ struct PowerLawFit {
   double rho_min = 0, rho_max = 0;  // abscissae actually used
   double a = 0, a_err = 0;          // prefactor (units of v times m^n)
   double n = 0;                     // exponent
-  double n_err = 0;                 // standard error, scaled by sqrt(chi2/dof) (reported one)
-  double n_err_unscaled = 0;        // from the input errors alone
+  // The reported standard error: the larger of n_err_fit and n_err_jackknife (when there is one).
+  double n_err = 0;
+  double n_err_fit = 0;       // the fit's, scaled by sqrt(chi2/dof)
+  double n_err_unscaled = 0;  // from the input errors alone
+  // Block jackknife over the window (NaN when not done): it sees what the fit cannot, the
+  // profile's shape fluctuating as a whole (neighbouring bins move together, so the residuals
+  // stay small) and over times longer than the per-bin blocking reaches.
+  double n_err_jackknife = std::numeric_limits<double>::quiet_NaN();
+  int jackknife_blocks = 0;
   double chi2 = 0, chi2_red = 0;
   // (n - 2) / n_err: distance from the incompressible exponent in standard errors.
   double sigma_from_2 = 0;
@@ -26,6 +34,14 @@ struct PowerLawFit {
 // and the scaled error comes from the residual scatter alone. Needs >= 3 points.
 PowerLawFit fit_power_law(const std::vector<double>& rho, const std::vector<double>& v,
                           const std::vector<double>& v_err, double rho_min, double rho_max);
+
+// Block jackknife of the exponent: n_b is the fit with the same abscissae, errors and range to
+// the profile without block b (leave_out[b]); Var = (B-1)/B sum_b (n_b - mean n_b)^2. Sets
+// n_err_jackknife, jackknife_blocks and the reported n_err = max(n_err_fit, n_err_jackknife) of
+// a successful fit `f`; leaves it unchanged when B < 2 or any leave-one-out fit fails.
+void add_jackknife(PowerLawFit& f, const std::vector<double>& rho,
+                   const std::vector<std::vector<double>>& leave_out,
+                   const std::vector<double>& v_err, double rho_min, double rho_max);
 
 // Local exponent -d ln v / d ln rho at each point from a weighted linear fit over the
 // `half_width` neighbours on either side (NaN where fewer than 3 valid points are in reach).

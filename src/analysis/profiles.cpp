@@ -26,6 +26,15 @@ Profiles build_profiles(const ProfileAccumulator& c, const ProfileAccumulator& w
   }
   p.fit_c = fit_power_law(p.rho, p.v_c, p.v_c_err, fit_lo, fit_hi);
   p.fit_w = fit_power_law(p.rho, p.v_w, p.v_w_err, fit_lo, fit_hi);
+  // The jackknife over the window's batches, where binning kept them.
+  const auto jackknife = [&](PowerLawFit& f, const ProfileAccumulator& a,
+                             const std::vector<double>& err) {
+    std::vector<std::vector<double>> out(a.batches());
+    for (int b = 0; b < a.batches(); ++b) out[b] = a.leave_out_means(b, min_samples);
+    add_jackknife(f, p.rho, out, err, fit_lo, fit_hi);
+  };
+  jackknife(p.fit_c, c, p.v_c_err);
+  jackknife(p.fit_w, w, p.v_w_err);
   p.n_local_c = local_exponent(p.rho, p.v_c, p.v_c_err, 2);
   p.n_local_w = local_exponent(p.rho, p.v_w, p.v_w_err, 2);
   p.lmf_min = p.lmf_max = p.lmf_rho_min = p.lmf_rho_max = kNaN;

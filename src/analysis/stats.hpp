@@ -61,6 +61,7 @@ class RatioAccumulator {
     ++units_;
   }
   double count() const { return N_; }
+  double sum() const { return S_; }
   long units() const { return units_; }
   double mean() const { return N_ > 0 ? S_ / N_ : kNaN; }
   // Standard error at block length 2^level units (NaN with fewer than 2 blocks).

@@ -35,7 +35,10 @@ json fit_json(const PowerLawFit& f) {
   }
   j["n"] = f.n;
   j["n_err"] = f.n_err;
+  j["n_err_fit"] = f.n_err_fit;
   j["n_err_unscaled"] = f.n_err_unscaled;
+  j["n_err_jackknife"] = num(f.n_err_jackknife);
+  j["jackknife_blocks"] = f.jackknife_blocks;
   j["a"] = f.a;
   j["a_err"] = f.a_err;
   j["chi2"] = f.chi2;
@@ -77,6 +80,7 @@ json options_json(const StageResults& s) {
   op["quantity"] = o.quantity;
   op["min_samples"] = o.min_samples;
   op["error_block_snapshots"] = o.error_block;
+  op["jackknife_blocks"] = o.jackknife_blocks;
   op["center_width_m"] = s.regions.center_w;
   op["wall_width_m"] = s.regions.wall_w;
   op["profile_bin_m"] = rg.prof_bin;
@@ -295,7 +299,11 @@ void fit_line(std::ostream& T, const char* name, const PowerLawFit& f) {
     return;
   }
   T << format_uncertainty(f.n, f.n_err) << "  (" << f.points << " points, chi2/dof "
-    << fmt(f.chi2_red, 3) << ", " << fmt(f.sigma_from_2, 3) << " sigma from 2)\n";
+    << fmt(f.chi2_red, 3) << ", " << fmt(f.sigma_from_2, 3) << " sigma from 2; error: fit "
+    << fmt(f.n_err_fit, 2);
+  if (f.jackknife_blocks > 0)
+    T << ", jackknife over " << f.jackknife_blocks << " blocks " << fmt(f.n_err_jackknife, 2);
+  T << ")\n";
 }
 
 // The hopper, the steady window, the field and the fits.
