@@ -22,6 +22,7 @@ import json
 import math
 import os
 import re
+import statistics
 import sys
 
 import matplotlib
@@ -302,6 +303,11 @@ def table(runs, out):
             "case": r["name"], "preset": r["preset"],
             "n_c": f["center"].get("n"), "n_c_err": f["center"].get("n_err"),
             "n_w": f["wall"].get("n"), "n_w_err": f["wall"].get("n_err"),
+            # Which error: the block jackknife's where the analysis made one (it is then the
+            # larger), else the fit's alone (runs analysed before the jackknife existed).
+            "n_err_jackknife": bool(f["center"].get("jackknife_blocks")),
+            "n_err_ratio": [f[k]["n_err_jackknife"] / f[k]["n_err_fit"] for k in ("center", "wall")
+                            if f[k].get("jackknife_blocks") and f[k].get("n_err_fit")],
             "I_MF": m.get("value"), "I_MF_err": m.get("error"), "regime": m.get("regime"),
             "I_LMF_min": lmf.get("min"), "I_LMF_max": lmf.get("max"),
             "rate_grains_per_s": d.get("rate_grains_per_s"),
@@ -320,16 +326,29 @@ def table(runs, out):
              "FFTW: 10 Hz forcing / other peaks | wall time (h) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
+        mark = "" if x["n_err_jackknife"] else " †"
         wall = f"{x['wall_s'] / 3600:.2f}" if x.get("wall_s") else "-"
         if x.get("wall_s") and x["wall_s_lower_bound"]:
             wall = "≥ " + wall  # a session was killed before it could record its wall time
         lines.append(
-            f"| {x['case']} | {x['preset']} | {fmt(x['n_c'], x['n_c_err'])} | "
-            f"{fmt(x['n_w'], x['n_w_err'])} | {fmt(x['I_MF'], x['I_MF_err'])} ({x['regime']}) | "
+            f"| {x['case']} | {x['preset']} | {fmt(x['n_c'], x['n_c_err'])}{mark} | "
+            f"{fmt(x['n_w'], x['n_w_err'])}{mark} | {fmt(x['I_MF'], x['I_MF_err'])} ({x['regime']}) | "
             f"{x['I_LMF_min']:.2f}-{x['I_LMF_max']:.2f} | {fmt(x['rate_grains_per_s'], x['rate_err'])}"
             f"{clog_note(x)} | {x['beverloo_ratio']:.2f} | {x['t_start_s']:.2f}-{x['t_end_s']:.2f} | "
             f"{x['turnovers']:.2f} | {yes_no(x['forcing_10hz'])} / {x['other_periodicities']} | "
             f"{wall} |")
+    ratios = [q for x in rows for q in x["n_err_ratio"]]
+    if any(not x["n_err_jackknife"] for x in rows):
+        note = ("\n† The error on n is the fit's alone: the case was analysed before the block "
+                "jackknife existed and its snapshots are no longer kept. ")
+        if ratios:
+            k = len(ratios) // 2
+            note += (f"On the {k} case{'s' if k != 1 else ''} analysed with both, the jackknife "
+                     "error on n is "
+                     f"{min(ratios):.1f}-{max(ratios):.1f} times the fit's (median "
+                     f"{statistics.median(ratios):.1f}), so read these errors as that much too "
+                     "small.")
+        lines.append(note)
     with open(os.path.join(out, "cases.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     return rows
