@@ -346,8 +346,8 @@ def table(runs, out):
             note += (f"On the {k} case{'s' if k != 1 else ''} analysed with both, the jackknife "
                      "error on n is "
                      f"{min(ratios):.1f}-{max(ratios):.1f} times the fit's (median "
-                     f"{statistics.median(ratios):.1f}), so read these errors as that much too "
-                     "small.")
+                     f"{statistics.median(ratios):.1f}): these errors may be too small by up to "
+                     "that factor.")
         lines.append(note)
     with open(os.path.join(out, "cases.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
