@@ -180,6 +180,10 @@ if(HOPPERFLOW_BUILD_TESTS)
   add_test(NAME workflow_drift_fits
            COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_drift.py)
   set_tests_properties(workflow_drift_fits PROPERTIES TIMEOUT 120)
+  # The experiments' analysis cache is keyed by engine binary, run, options and window.
+  add_test(NAME workflow_analysis_cache
+           COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_analysis_cache.py)
+  set_tests_properties(workflow_analysis_cache PROPERTIES TIMEOUT 120)
   if(HOPPERFLOW_BUILD_BENCH)
     foreach(mode identical slowed)
       add_test(NAME perfab_e2e_${mode}

@@ -9,7 +9,8 @@ difference in units of its combined standard error, z = (b - a) / sqrt(e_a^2 + e
 
 Only runs with their snapshots (results/runs/<run>/snapshots/) can be split; the window is the
 one of the run's analysis (results/runs/<run>/analysis/summary.json). A half already analysed
-(WORK/<run>/<half>/summary.json with the same window) is not analysed again.
+(WORK/<run>/<half>/summary.json with the same window, by the same engine binary with the same
+options: WORK/<run>/<half>/request.json) is not analysed again.
 """
 import argparse
 import json
@@ -17,6 +18,9 @@ import math
 import os
 import subprocess
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from run_case import sha256, write_json_atomically  # noqa: E402
 
 OBSERVABLES = [  # (label, path in summary.json of the value, of its error)
     ("n_c", ("fits", "center", "n"), ("fits", "center", "n_err")),
@@ -39,15 +43,28 @@ def read_json(path):
         return json.load(f)
 
 
+def analysis_request(engine, run_dir, options):
+    """What an analysis depends on besides its window: the engine binary (by its SHA-256, so a
+    rebuilt engine with other error estimates is not mistaken for the old one), the run and
+    the options."""
+    return {"engine_sha256": sha256(engine), "run_dir": os.path.abspath(run_dir),
+            "options": list(options)}
+
+
 def analyse_half(engine, run_dir, out, t0, t1, options, start_tol=1e-6, end_tol=0.01):
-    """The analysis of run_dir over t0-t1 into out, reused when out holds one whose window
+    """The analysis of run_dir over t0-t1 into out, reused when out holds one made by the same
+    engine binary from the same run with the same options (out/request.json), whose window
     starts within start_tol and ends within end_tol of them (s; the analysis starts at the first
-    snapshot at or after t0, so an edge off the snapshot grid wants a tolerance of an interval)."""
+    snapshot at or after t0, so an edge off the snapshot grid wants a tolerance of an interval).
+    An analysis without request.json (made before it was recorded) is made again."""
     summary = os.path.join(out, "summary.json")
-    if os.path.isfile(summary):
+    request_path = os.path.join(out, "request.json")
+    request = analysis_request(engine, run_dir, options)
+    if os.path.isfile(summary) and os.path.isfile(request_path):
         s = read_json(summary)
         st = s.get("steady_state", {})
-        if (abs(st.get("t_start_s", -1) - t0) <= start_tol
+        if (read_json(request_path) == request
+                and abs(st.get("t_start_s", -1) - t0) <= start_tol
                 and abs(st.get("t_end_s", -1) - t1) <= end_tol):
             return s
     cmd = [engine, "analyze", run_dir, "--t-start", repr(t0), "--t-end", repr(t1), "--out", out]
@@ -56,6 +73,7 @@ def analyse_half(engine, run_dir, out, t0, t1, options, start_tol=1e-6, end_tol=
         code = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
     if code != 0:
         sys.exit(f"stationarity: {' '.join(cmd)} failed with exit code {code} (log next to {out})")
+    write_json_atomically(request_path, request)
     return read_json(summary)
 
 
