@@ -67,6 +67,15 @@ target_link_libraries(hf_engine PUBLIC hf_kernels)
 file(GLOB HF_CORE_SOURCES CONFIGURE_DEPENDS src/scene/*.cpp src/io/*.cpp src/run/*.cpp
      src/analysis/*.cpp)
 add_library(hf_core STATIC ${HF_CORE_SOURCES})
+# The commit the engine is built from (src/run/version.cpp), recorded in run.json and in every
+# analysis summary so that a result names the build that made it.
+add_custom_target(hf_build_id
+                  COMMAND ${CMAKE_COMMAND} -DSRC=${CMAKE_CURRENT_SOURCE_DIR}
+                          -DOUT=${CMAKE_CURRENT_BINARY_DIR}/generated/hf_build_id.hpp
+                          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/git_describe.cmake
+                  BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/generated/hf_build_id.hpp)
+add_dependencies(hf_core hf_build_id)
+target_include_directories(hf_core PRIVATE ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_include_directories(hf_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src ${HDF5_INCLUDE_DIRS})
 target_link_libraries(hf_core PUBLIC hf_engine Eigen3::Eigen tomlplusplus::tomlplusplus
                                      nlohmann_json::nlohmann_json PkgConfig::FFTW3 CLI11::CLI11

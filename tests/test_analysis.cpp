@@ -20,6 +20,7 @@
 #include <nlohmann/json.hpp>
 #include <numbers>
 #include <random>
+#include <regex>
 #include <sstream>
 
 #include "analysis/analyze.hpp"
@@ -38,6 +39,7 @@
 #include "analysis/steady_window.hpp"
 #include "analysis/time_series.hpp"
 #include "io/snapshot_io.hpp"
+#include "run/version.hpp"
 
 namespace fs = std::filesystem;
 using namespace hf::analysis;
@@ -1285,6 +1287,12 @@ TEST_F(AnalysisSynthetic, OutputsAndSummarySchema) {
     EXPECT_TRUE(fs::exists(fs::path(result_->out_dir) / f)) << f;
   const json j = read_json(result_->out_dir + "/summary.json");
   EXPECT_EQ(j["format"], "hopperflow-analysis-1");
+  // The build that made the summary: `git describe --always --dirty` (a hex commit, perhaps
+  // after a tag and perhaps "-dirty"), or "unknown" outside a git checkout.
+  EXPECT_EQ(j["hopperflow_build"], hf::build_id());
+  EXPECT_TRUE(std::regex_match(std::string(hf::build_id()),
+                               std::regex("unknown|([A-Za-z0-9._-]+-g)?[0-9a-f]{7,40}(-dirty)?")))
+      << hf::build_id();
   for (const char* k : {"hopper", "options", "snapshots", "steady_state", "free_surface", "field",
                         "profiles", "fits", "local_mass_flow_index", "mass_flow_index", "discharge",
                         "beverloo", "spectra", "warnings", "figures", "plots"})

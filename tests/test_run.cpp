@@ -40,6 +40,7 @@
 #include "io/checkpoint.hpp"
 #include "io/durable.hpp"
 #include "io/snapshot_io.hpp"
+#include "run/version.hpp"
 #include "scene/config.hpp"
 #include "scene/hopper_fill.hpp"
 #include "scene/scene.hpp"
@@ -841,6 +842,10 @@ TEST(RunResume, ReferenceRunHasReinsertionsOnBothSidesOfTheSplit) {
   EXPECT_GT(after, 0) << "no reinsertion after T/2: retune kHopperScene";
   EXPECT_NE(slurp(a / "log.txt").find("orifice opened"), std::string::npos);
   EXPECT_EQ(checkpoint_step(a), kHopperSteps);
+  // run.json names the build that wrote it, as `hopperflow --version` does.
+  EXPECT_NE(
+      slurp(a / "run.json").find(std::string("\"hopperflow_build\": \"") + hf::build_id() + "\""),
+      std::string::npos);
 }
 
 // `run SCENE --out DIR --until T -q`.

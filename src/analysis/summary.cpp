@@ -7,10 +7,7 @@
 
 #include "analysis/fit.hpp"
 #include "analysis/stats.hpp"
-
-namespace hf {
-const char* version();
-}
+#include "run/version.hpp"
 
 namespace hf::analysis {
 
@@ -235,6 +232,7 @@ json summary_json(const StageResults& s) {
   json J;
   J["format"] = "hopperflow-analysis-1";
   J["hopperflow_version"] = hf::version();
+  J["hopperflow_build"] = hf::build_id();
   J["run_dir"] = fs::absolute(s.options.dir).string();
   J["output_dir"] = fs::absolute(s.out_dir).string();
   J["hopper"] = hopper_json(s);

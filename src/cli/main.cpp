@@ -4,12 +4,14 @@
 #include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <iostream>
+#include <string>
 
 #include "analysis/cli.hpp"
 #include "io/h5util.hpp"
 #include "io/xdmf.hpp"
 #include "run/check.hpp"
 #include "run/run.hpp"
+#include "run/version.hpp"
 
 // long: one CLI11 declaration per subcommand and option, then one dispatch per subcommand, read
 // top to bottom as the command's reference; splitting it would scatter the options' help.
@@ -29,6 +31,8 @@ int main(int argc, char** argv) {
   hf::h5::configure_error_printing();  // HDF5's stack only with HOPPERFLOW_HDF5_ERRORS=1
   CLI::App app{"hopperflow: DEM of granular discharge through conical hoppers, with analysis"};
   app.require_subcommand(1);
+  app.set_version_flag(
+      "--version", std::string("hopperflow ") + hf::version() + " (build " + hf::build_id() + ")");
 
   hf::RunOptions ro;
   std::string resume_dir;

@@ -23,6 +23,7 @@
 #include "io/snapshot_io.hpp"
 #include "io/xdmf.hpp"
 #include "run/observers.hpp"
+#include "run/version.hpp"
 #include "scene/config.hpp"
 #include "scene/hopper_fill.hpp"
 #include "scene/scene.hpp"
@@ -38,6 +39,7 @@ using run::write_text_atomically;
 nlohmann::json run_json(const SceneSpec& s) {
   nlohmann::json j;
   j["format"] = "hopperflow-run-1";
+  j["hopperflow_build"] = build_id();  // the build that wrote this file (a resume rewrites it)
   j["scene"] = s.name;
   j["dt"] = s.engine.dt;
   j["gravity"] = {s.engine.gravity.x, s.engine.gravity.y, s.engine.gravity.z};
