@@ -296,6 +296,14 @@ class AnalysisSynthetic : public ::testing::Test {
     delete run_;
     delete params_;
   }
+  // Options for another analysis of the suite's run, into its subdirectory `sub`, no figures.
+  static AnalyzeOptions options_into(const std::string& sub) {
+    AnalyzeOptions o;
+    o.dir = run_->dir;
+    o.out_dir = run_->dir + "/" + sub;
+    o.plots = false;
+    return o;
+  }
   static SynthParams* params_;
   static SynthRun* run_;
   static AnalysisResult* result_;
@@ -1107,10 +1115,7 @@ TEST_F(AnalysisSynthetic, PowerLawExponentsAreTwo) {
 }
 
 TEST_F(AnalysisSynthetic, JackknifeBlocksOutOfRangeIsRefusedBeforeAnyOutput) {
-  AnalyzeOptions o;
-  o.dir = run_->dir;
-  o.out_dir = run_->dir + "/analysis_bad_jackknife";
-  o.plots = false;
+  AnalyzeOptions o = options_into("analysis_bad_jackknife");
   o.jackknife_blocks = 2;
   try {
     analyze(o);
@@ -1259,10 +1264,7 @@ TEST_F(AnalysisSynthetic, VelocityFieldValuesAndMarkedCells) {
 }
 
 TEST_F(AnalysisSynthetic, GridBeyondThePileIsMarked) {
-  AnalyzeOptions o;
-  o.dir = run_->dir;
-  o.out_dir = run_->dir + "/analysis_wide";
-  o.plots = false;
+  AnalyzeOptions o = options_into("analysis_wide");
   o.rho_max = Length::m(0.35);  // the pile ends at rho = z_top / cos(phi) <= 0.231 m
   o.min_samples = 5;
   std::ostringstream sink;
@@ -1304,10 +1306,7 @@ TEST_F(AnalysisSynthetic, OutputsAndSummarySchema) {
 }
 
 TEST_F(AnalysisSynthetic, UserWindowOverridesDetection) {
-  AnalyzeOptions o;
-  o.dir = run_->dir;
-  o.out_dir = run_->dir + "/analysis_window";
-  o.plots = false;
+  AnalyzeOptions o = options_into("analysis_window");
   o.t_start = 1.0;
   o.t_end = 1.5;
   std::ostringstream sink;
