@@ -136,7 +136,7 @@ def fit_rows(run, fits, turnover_s):
         else:
             cells.append("-")
         if rel:
-            tau = f"tau {rel['tau_s']:.3g}({rel['tau_err']:.2g}) s"
+            tau = f"tau {rel['tau_s']:.3g} ± {rel['tau_err']:.2g} s"
             state = "" if rel["tau_measured"] else ", tau not measured"
             cells.append(f"n_inf {S.fmt(rel['n_inf'], rel['n_inf_err'])}, {tau}{state} "
                          f"({rel['chi2_dof']:.1f}); from the paper's range "
