@@ -108,7 +108,8 @@ Binned bin_steady(const SnapshotSource& source, std::size_t k0, std::size_t k1, 
   // Jackknife batches: snapshot k of the window goes to batch (k - k0) B / (k1 - k0), so the
   // batches are consecutive and differ in length by at most one snapshot.
   const std::size_t window = k1 > k0 ? k1 - k0 : 0;
-  const int B = window >= std::size_t(std::max(jackknife_blocks, 0)) ? jackknife_blocks : 0;
+  const int B =
+      jackknife_blocks > 0 && window >= std::size_t(jackknife_blocks) ? jackknife_blocks : 0;
   if (jackknife_blocks > 0 && B == 0)
     out.warnings.push_back("fewer snapshots in the steady window than jackknife blocks (" +
                            std::to_string(jackknife_blocks) +

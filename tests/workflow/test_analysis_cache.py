@@ -4,7 +4,8 @@ window_experiment.py share: a stand-in engine (a shell script that writes a summ
 the window it is asked for and counts its calls) shows that an analysis is reused only when the
 same engine binary analysed the same run with the same options over the same window, and is
 made again when the engine binary changes (a rebuilt engine, e.g. with other error estimates),
-when the options or the window change, or when the cache predates its request.json."""
+when the options or the window change, or when the cache predates its request.json; and that
+no old request.json is left to vouch for a summary while the engine rewrites it."""
 import os
 import shutil
 import stat
@@ -19,6 +20,7 @@ ENGINE = r"""#!/bin/sh
 # stand-in for 'hopperflow analyze RUN --t-start T0 --t-end T1 --out OUT ...' (VERSION)
 echo call >> "$COUNT"
 t0=$4; t1=$6; out=$8
+[ -e "$out/request.json" ] && echo "$out" >> "$COUNT.stale"
 mkdir -p "$out"
 printf '{"steady_state": {"t_start_s": %s, "t_end_s": %s}, "version": "VERSION"}\n' "$t0" "$t1" > "$out/summary.json"
 """
@@ -59,6 +61,9 @@ def main():
         step("and then reused", ["--quantity", "speed"], 1.0, 6.0, 4, "new")
         os.remove(os.path.join(out, "request.json"))  # a cache from before request.json
         step("no request.json: made again", ["--quantity", "speed"], 1.0, 6.0, 5, "new")
+        # While the engine writes a new summary, no old request may vouch for it.
+        if os.path.exists(count + ".stale"):
+            failures.append("an old request.json was still there while the engine ran")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     if failures:

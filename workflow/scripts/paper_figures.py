@@ -305,7 +305,7 @@ def table(runs, out):
             "n_w": f["wall"].get("n"), "n_w_err": f["wall"].get("n_err"),
             # Which error: the block jackknife's where the analysis made one (it is then the
             # larger), else the fit's alone (runs analysed before the jackknife existed).
-            "n_err_jackknife": bool(f["center"].get("jackknife_blocks")),
+            "n_err_jackknifed": bool(f["center"].get("jackknife_blocks")),
             "n_err_ratio": [f[k]["n_err_jackknife"] / f[k]["n_err_fit"] for k in ("center", "wall")
                             if f[k].get("jackknife_blocks") and f[k].get("n_err_fit")],
             "I_MF": m.get("value"), "I_MF_err": m.get("error"), "regime": m.get("regime"),
@@ -326,7 +326,7 @@ def table(runs, out):
              "FFTW: 10 Hz forcing / other peaks | wall time (h) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in rows:
-        mark = "" if x["n_err_jackknife"] else " †"
+        mark = "" if x["n_err_jackknifed"] else " †"
         wall = f"{x['wall_s'] / 3600:.2f}" if x.get("wall_s") else "-"
         if x.get("wall_s") and x["wall_s_lower_bound"]:
             wall = "≥ " + wall  # a session was killed before it could record its wall time
@@ -338,7 +338,7 @@ def table(runs, out):
             f"{x['turnovers']:.2f} | {yes_no(x['forcing_10hz'])} / {x['other_periodicities']} | "
             f"{wall} |")
     ratios = [q for x in rows for q in x["n_err_ratio"]]
-    if any(not x["n_err_jackknife"] for x in rows):
+    if any(not x["n_err_jackknifed"] for x in rows):
         note = ("\n† The error on n is the fit's alone: the case was analysed before the block "
                 "jackknife existed and its snapshots are no longer kept. ")
         if ratios:

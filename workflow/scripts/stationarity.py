@@ -67,6 +67,10 @@ def analyse_half(engine, run_dir, out, t0, t1, options, start_tol=1e-6, end_tol=
                 and abs(st.get("t_start_s", -1) - t0) <= start_tol
                 and abs(st.get("t_end_s", -1) - t1) <= end_tol):
             return s
+    # The old request goes first: were this analysis stopped after its summary but before its
+    # request is written, the old request would vouch for the new summary.
+    if os.path.isfile(request_path):
+        os.remove(request_path)
     cmd = [engine, "analyze", run_dir, "--t-start", repr(t0), "--t-end", repr(t1), "--out", out]
     cmd += options
     with open(os.path.join(os.path.dirname(out), os.path.basename(out) + ".log"), "w") as log:
