@@ -3,6 +3,9 @@
 - a relaxation n(t) = 2.2 + 0.3 exp(-t / 8 s) sampled at 8 pieces over 30 s with Gaussian noise
   of 0.005: n_inf and tau recovered within 3 of their errors, tau measured, the constant
   rejected (chi2/dof > 10) and the line's slope negative beyond 3 errors;
+- a line falling through the whole window (no plateau): the page says n_inf is not
+  determined instead of quoting the degenerate relaxation's, and the relaxation's n_inf is
+  quoted where there is one;
 - a constant 2.5 with the same noise: the line's slope within 3 errors of 0, chi2/dof of the
   constant below 3, and the relaxation not claiming a measured tau with an n_inf away from 2.5;
 - the distance to the paper's range: 0 inside, (v - 2.176) / e above, (v - 1.868) / e below;
@@ -109,6 +112,21 @@ def main():
             failures.append(f"flat trial {trial}: relaxation claims n_inf {rel['n_inf']}")
     if flat_slopes > 1:  # 3 errors: 0.3 % of trials by chance, so at most 1 of 20
         failures.append(f"{flat_slopes} of 20 flat series gave a slope beyond 3 errors")
+    # A series that falls as a line through the whole window (a45_D8R's n_w over its first
+    # turnover): no plateau, so the page must not quote an n_inf; a clear relaxation has one.
+    for trial in range(20):
+        t64 = (np.arange(8) + 0.5) * 8.0  # 8 pieces of a 64-s turnover
+        y = 2.82 - 0.204 / 64 * t64 + rng.normal(0, 0.02, 8)
+        f = D.fit_series(t64, y, np.full(8, 0.02))
+        row = D.fit_rows("lin", {"n_w": f, "n_c": f}, 64.0)[0]
+        if (D.plateau_reached(f) or not D.significant_line(f)
+                or "the pieces fall as the line, n_inf not determined" not in row):
+            failures.append(f"linear trial {trial}: plateau {D.plateau_reached(f)}, line "
+                            f"{D.significant_line(f)}, row {row}")
+        y = D.relax(t, 2.2, 0.3, 8.0) + rng.normal(0, 0.005, 8)
+        f = D.fit_series(t, y, e)
+        if not D.plateau_reached(f) or "n_inf 2." not in D.fit_rows("rel", {"n_w": f, "n_c": f}, 32.0)[0]:
+            failures.append(f"relaxation trial {trial}: its n_inf is not on the page")
     for v, err, want in ((2.0, 0.01, 0.0), (2.276, 0.01, 10.0), (1.768, 0.02, -5.0)):
         got = D.paper_distance(v, err)
         if abs(got - want) > 1e-9:

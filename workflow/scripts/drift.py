@@ -82,7 +82,8 @@ def fit_series(t, y, e):
             out["relaxation"] = {"n_inf": float(p[0]), "n_inf_err": float(err[0]),
                                  "amp": float(p[1]), "amp_err": float(err[1]),
                                  "tau_s": float(p[2]), "tau_err": float(err[2]),
-                                 "chi2_dof": chi, "tau_measured": measured}
+                                 "chi2_dof": chi, "tau_measured": measured,
+                                 "span_s": span}
     return out
 
 
@@ -120,6 +121,24 @@ def piece_rows(run, record):
     return rows
 
 
+def plateau_reached(fit):
+    """Whether the series levels off inside the window, so that the relaxation's n_inf is a
+    plateau the pieces reach and not an extrapolation: tau under half the pieces' span (the
+    curve within e^-2 of n_inf by the end) and n_inf's error within 10 times the constant's.
+    A series that falls as a line through the window gives a tau at its bound or of the order
+    of the window, whatever the noise, and then n_inf means nothing."""
+    rel = fit.get("relaxation")
+    return bool(rel and math.isfinite(rel["n_inf_err"])
+                and rel["n_inf_err"] < 10 * fit["constant"]["n_err"]
+                and rel["tau_s"] < 0.5 * rel.get("span_s", math.inf))
+
+
+def significant_line(fit):
+    """The line's slope beyond 3 of its errors."""
+    line = fit.get("line")
+    return bool(line and abs(line["slope_per_s"]) > 3 * line["slope_err"])
+
+
 def fit_rows(run, fits, turnover_s):
     rows = []
     for name in SERIES:
@@ -135,7 +154,15 @@ def fit_rows(run, fits, turnover_s):
                          f"z {z:+.1f} ({line['chi2_dof']:.1f})")
         else:
             cells.append("-")
-        if rel:
+        if rel and not plateau_reached(f):
+            if significant_line(f):
+                way = "fall" if line["slope_per_s"] < 0 else "rise"
+                cells.append(f"no plateau within the window: the pieces {way} as the line, "
+                             "n_inf not determined")
+            else:
+                cells.append("no relaxation resolved: the pieces are the constant within "
+                             "their errors")
+        elif rel:
             tau = f"tau {rel['tau_s']:.3g} ± {rel['tau_err']:.2g} s"
             state = "" if rel["tau_measured"] else ", tau not measured"
             cells.append(f"n_inf {S.fmt(rel['n_inf'], rel['n_inf_err'])}, {tau}{state} "
@@ -161,19 +188,24 @@ def figure(records, all_fits, out_md):
             line = ax.errorbar(t / turnover_s, [p[name] for p in pieces],
                                [p[name + "_err"] for p in pieces], marker="o", ms=3, lw=0,
                                elinewidth=1, label=run.split("__")[0])
-            # The relaxation where its tau is measured, else the constant, over the pieces'
-            # span only (an unmeasured tau can put a curve far off the data before them).
-            rel = all_fits[run][name].get("relaxation")
+            # The relaxation where its tau is measured, else the line where its slope is
+            # significant, else the constant, over the pieces' span only (an unmeasured tau can
+            # put a curve far off the data before them).
+            fit = all_fits[run][name]
+            rel, ln = fit.get("relaxation"), fit.get("line")
             tt = np.linspace(t[0], t[-1], 100)
             if rel and rel["tau_measured"]:
                 yy = relax(tt, rel["n_inf"], rel["amp"], rel["tau_s"])
+            elif significant_line(fit):
+                yy = ln["n0"] + ln["slope_per_s"] * tt
             else:
                 yy = np.full_like(tt, all_fits[run][name]["constant"]["n"])
             ax.plot(tt / turnover_s, yy, color=line[0].get_color(), lw=1)
         ax.set_xlabel("time since the window's start (turnovers)")
         ax.set_ylabel(name)
-        ax.set_title(f"{name} by piece; line: relaxation if tau measured, else mean "
-                     "('fast' preset)", fontsize=10)
+        ax.set_title(f"{name} by piece", fontsize=10)
+    fig.suptitle("Curve: the relaxation if tau is measured, else a line if its slope is "
+                 "significant, else the mean ('fast' preset)", fontsize=10)
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     path = os.path.splitext(out_md)[0] + ".png"
