@@ -189,6 +189,10 @@ if(HOPPERFLOW_BUILD_TESTS)
   add_test(NAME workflow_drift_fits
            COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_drift.py)
   set_tests_properties(workflow_drift_fits PROPERTIES TIMEOUT 120)
+  # turnover.py: one turnover per case, `turnover: N` per case, the cases it leaves alone.
+  add_test(NAME workflow_turnover
+           COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_turnover.py)
+  set_tests_properties(workflow_turnover PROPERTIES TIMEOUT 120)
   # The experiments' analysis cache is keyed by engine binary, run, options and window.
   add_test(NAME workflow_analysis_cache
            COMMAND ${HF_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/tests/workflow/test_analysis_cache.py)

@@ -46,11 +46,12 @@ analyze_options: ["--quantity", "velocity"]
 # Each case: name, scene; optional preset, t_end, t_start, threads, mem_mb, runtime,
 # analyze_options, label (the legend in the compare figures; default "<name> (<preset>)"),
 # turnover (false: workflow/scripts/turnover.py leaves its t_end alone, for an experiment
-# compared over the study's window).
+# compared over the study's window; a number N: N turnovers for this case instead of one).
 # A run's directory is results/runs/<name>__<preset>/.
 cases:
   - {name: a45_D6R, scene: profiles/paper/a45_D6R.toml}
-  - {name: a45_D8R, scene: profiles/paper/a45_D8R.toml}
+  # Two turnovers: over its first, n_w still falls as a line, -0.20(5) per turnover (drift.md).
+  - {name: a45_D8R, scene: profiles/paper/a45_D8R.toml, turnover: 2}
   - {name: a45_D12R, scene: profiles/paper/a45_D12R.toml}
   - {name: a45_D16R, scene: profiles/paper/a45_D16R.toml}
   - {name: a45_D24R, scene: profiles/paper/a45_D24R.toml}

@@ -13,7 +13,9 @@ A case without an analysed run keeps the study's t_end; rerun this script after 
 next `snakemake` call extends the runs (a longer t_end resumes a finished run) and re-analyses.
 A case also keeps its t_end when its config entry says `turnover: false` (an experiment compared
 over the study's window), when its orifice clogged in the window (its rate is not a flowing
-one), or when a turnover would need more than --max-t-end (default 70 s).
+one), or when a turnover would need more than --max-t-end (default 70 s). `turnover: N` (a
+number) asks that case for N turnovers instead of --turnovers, whatever --max-t-end says: the
+config asked for that length explicitly (a45_D8R, whose wall exponent still falls after one).
 """
 import argparse
 import json
@@ -63,9 +65,15 @@ def main():
         d = (s or {}).get("discharge") or {}
         W, n = d.get("rate_grains_per_s"), d.get("mean_in_hopper")
         clog = (d.get("interruptions") or {}).get("total_s") or 0.0
-        if c.get("turnover", True) is False:
+        want = c.get("turnover", True)
+        if want is False:
             notes.append(f"{name}: turnover: false in the config; keeps t_end {t_end}")
             continue
+        explicit = not isinstance(want, bool)
+        if explicit and not (isinstance(want, (int, float)) and want > 0):
+            sys.exit(f"turnover.py: case {name}: turnover: {want!r} must be false or a number of "
+                     "turnovers > 0")
+        turns = float(want) if explicit else a.turnovers
         if not W or not n:
             notes.append(f"{name}: no analysed run with a discharge rate yet; keeps t_end {t_end}")
             continue
@@ -73,20 +81,21 @@ def main():
             notes.append(f"{name}: the orifice clogged for {clog:.2f} s of the window, so "
                          f"W = {W:.1f} grains/s is not a flowing rate; keeps t_end {t_end}")
             continue
-        need = t_start + a.turnovers * n / W
+        need = t_start + turns * n / W
         t = max(t_end, math.ceil(need * 2) / 2)
         # A run whose window already holds 99.9 % of the turnovers asked for is not extended
         # (for a75_D8R that last 0.1 % would rerun it from the fill on a fresh machine).
         t_run = ((s or {}).get("steady_state") or {}).get("t_end_s") or 0.0
         if t_start + 0.999 * (need - t_start) <= t_run < t:
             t = max(t_end, t_run)
-        if t > a.max_t_end:
-            notes.append(f"{name}: W = {W:.1f} grains/s: {a.turnovers:g} turnover needs t_end >= "
+        if t > a.max_t_end and not explicit:
+            notes.append(f"{name}: W = {W:.1f} grains/s: {turns:g} turnover needs t_end >= "
                          f"{need:.2f} s, beyond --max-t-end {a.max_t_end:g} s; keeps t_end {t_end}")
             continue
         overrides[name] = t
         notes.append(f"{name}: W = {W:.1f} grains/s, {n:.0f} grains in the hopper: "
-                     f"{a.turnovers:g} turnover needs t_end >= {need:.2f} s -> {t:g} s")
+                     f"{turns:g} turnover{'s' if turns != 1 else ''} needs t_end >= {need:.2f} s -> "
+                     f"{t:g} s" + (" (turnover: N in the config)" if explicit else ""))
     text = ("# Written by workflow/scripts/turnover.py: per-case t_end (s) so that the steady window\n"
             "# holds at least one turnover of the hopper's grains. Rerun the script as cases are\n"
             "# analysed; the workflow reads this file (config key t_end_file).\n"
