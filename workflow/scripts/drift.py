@@ -188,13 +188,14 @@ def figure(records, all_fits, out_md):
             line = ax.errorbar(t / turnover_s, [p[name] for p in pieces],
                                [p[name + "_err"] for p in pieces], marker="o", ms=3, lw=0,
                                elinewidth=1, label=run.split("__")[0])
-            # The relaxation where its tau is measured, else the line where its slope is
-            # significant, else the constant, over the pieces' span only (an unmeasured tau can
-            # put a curve far off the data before them).
+            # The relaxation where its tau is measured and it reaches its plateau (as the
+            # table's rows say), else the line where its slope is significant, else the
+            # constant, over the pieces' span only (an unmeasured tau can put a curve far off
+            # the data before them).
             fit = all_fits[run][name]
             rel, ln = fit.get("relaxation"), fit.get("line")
             tt = np.linspace(t[0], t[-1], 100)
-            if rel and rel["tau_measured"]:
+            if rel and rel["tau_measured"] and plateau_reached(fit):
                 yy = relax(tt, rel["n_inf"], rel["amp"], rel["tau_s"])
             elif significant_line(fit):
                 yy = ln["n0"] + ln["slope_per_s"] * tt
