@@ -9,10 +9,13 @@
 // that runs out of blocks never waits for the others' pair forces.
 //
 // Blocks are handed out from per-thread ranges of consecutive layers, balanced by an estimate of
-// their cost at each rebuild. A thread takes its own range from the bottom; when it is empty it
-// takes blocks from the top of the range with the most left (a machine shared with other jobs
-// slows one thread unpredictably). Claims and counts are the only atomics; they decide who does
-// a block, never what it computes: results are the same for any thread count and any timing.
+// their cost at each rebuild. A thread takes its own range from its costlier end; when it is
+// empty it takes blocks from the cheaper end of the range with the most left (a machine shared
+// with other jobs slows one thread unpredictably). So the last blocks of a step, the ones that
+// decide how long the others wait at its barrier, are the cheap ones: in a hopper cut into
+// vertical slabs the middle slabs hold 40 times the grains of the outer ones.
+// Claims and counts are the only atomics; they decide who does a block, never what it computes:
+// results are the same for any thread count and any timing.
 #pragma once
 
 #include <algorithm>
@@ -50,6 +53,9 @@ class StepSchedule {
       run += cost[b];
       while (t < nthreads && run >= total * t / nthreads) range_[t++] = b + 1;
     }
+    from_top_.assign(nthreads, 0);
+    for (int r = 0; r < nthreads; ++r)
+      if (range_[r + 1] - range_[r] > 1) from_top_[r] = cost[range_[r + 1] - 1] > cost[range_[r]];
     for (int s = 0; s < 2; ++s) {
       if (claim_cap_ < nthreads) claims_[s] = std::make_unique<Claim[]>(nthreads);
       reset_claims(s);
@@ -70,8 +76,8 @@ class StepSchedule {
 
   // The next block for thread t at step parity s, or -1 when every block of the step is taken.
   int claim(int s, int t) {
-    if (int b = take_low(claims_[s][t].v); b >= 0) return b;
-    for (;;) {  // steal from the top of the range with the most left
+    if (int b = take(claims_[s][t].v, from_top_[t]); b >= 0) return b;
+    for (;;) {  // steal from the cheaper end of the range with the most left
       int best = -1;
       std::uint32_t most = 0;
       for (int r = 0; r < threads_; ++r) {
@@ -83,7 +89,7 @@ class StepSchedule {
         }
       }
       if (best < 0) return -1;
-      if (int b = take_high(claims_[s][best].v); b >= 0) return b;
+      if (int b = take(claims_[s][best].v, !from_top_[best]); b >= 0) return b;
     }
   }
 
@@ -119,10 +125,14 @@ class StepSchedule {
         return static_cast<int>(hi(v) - 1);
     return -1;
   }
+  static int take(std::atomic<std::uint64_t>& a, bool top) {
+    return top ? take_high(a) : take_low(a);
+  }
   static int initial(int L) { return L == 0 ? 1 : 2; }
 
   int threads_ = 0, blocks_ = 0, claim_cap_ = 0, pending_cap_ = 0;
   std::vector<int> range_;
+  std::vector<char> from_top_;  // per range: its owner starts at its top (costlier) end
   std::unique_ptr<Claim[]> claims_[2];
   std::unique_ptr<std::atomic<int>[]> pending_;
 };

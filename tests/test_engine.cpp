@@ -1305,4 +1305,55 @@ TEST(EngineContactTable, GrainsAddedByHandKeepEveryHistory) {
   expect_every_wall_contact_possible_is_a_candidate(e);
 }
 
+// The step schedule (schedule.hpp): each thread takes its own range from the costlier end,
+// thieves take from the cheaper end of the range with the most left, and every block of a step
+// is handed out exactly once, whatever the interleaving of the claims.
+TEST(EngineSchedule, OwnersStartCostlyThievesTakeCheapEveryBlockOnce) {
+  // Cost rising then falling, as the vertical slabs of a hopper: 8 blocks, 2 threads.
+  const std::vector<double> cost = {1, 2, 4, 8, 8, 4, 2, 1};
+  StepSchedule s;
+  s.plan(cost, 2);
+  // Thread 0 owns 0-3 (cheap at the bottom): it starts at 3; thread 1 owns 4-7: starts at 4.
+  EXPECT_EQ(s.claim(0, 0), 3);
+  EXPECT_EQ(s.claim(0, 1), 4);
+  EXPECT_EQ(s.claim(0, 1), 5);
+  EXPECT_EQ(s.claim(0, 1), 6);
+  EXPECT_EQ(s.claim(0, 1), 7);
+  // Thread 1's range is empty: it steals thread 0's cheapest block, 0, then 1.
+  EXPECT_EQ(s.claim(0, 1), 0);
+  EXPECT_EQ(s.claim(0, 1), 1);
+  EXPECT_EQ(s.claim(0, 0), 2);
+  EXPECT_EQ(s.claim(0, 0), -1);
+  EXPECT_EQ(s.claim(0, 1), -1);
+  // The other parity is untouched, and a reset makes this one whole again.
+  EXPECT_EQ(s.claim(1, 1), 4);
+  s.reset_claims(0);
+  EXPECT_EQ(s.claim(0, 0), 3);
+
+  // Any interleaving of 3 threads over random costs: each block exactly once per step.
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 200; ++trial) {
+    std::vector<double> c(1 + rng() % 40);
+    for (double& x : c) x = rng() % 100;
+    const int nt = 1 + static_cast<int>(rng() % 3);
+    StepSchedule q;
+    q.plan(c, nt);
+    std::vector<int> seen(c.size(), 0);
+    std::vector<bool> done(nt, false);
+    for (int left = nt; left > 0;) {
+      const int t = static_cast<int>(rng() % nt);
+      if (done[t]) continue;
+      const int b = q.claim(0, t);
+      if (b < 0) {
+        done[t] = true;
+        --left;
+      } else {
+        ASSERT_LT(b, static_cast<int>(c.size()));
+        ++seen[b];
+      }
+    }
+    for (std::size_t b = 0; b < c.size(); ++b) ASSERT_EQ(seen[b], 1) << "block " << b;
+  }
+}
+
 }  // namespace
