@@ -122,15 +122,16 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
   const std::size_t k0 = nl.layer_begin[L], k1 = nl.layer_begin[L + 1], n = P.size();
   double t = prof ? StepProfile::now() : 0.0;
   // (A) forces: each grain's two block sums (cleared for the next step), then the layer's wall
-  // contacts in candidate order (grain by grain, wall by wall), then the new accelerations.
+  // contacts in candidate order (grain by grain, wall by wall), then the new accelerations
+  // (Gear and Verlet take them with the sums, and again for the grains with wall candidates).
   const std::size_t m = 3 * (k1 - k0);
-  sum_and_clear(P.force.data() + k0, nl.acc.force.data() + k0, nl.acc.force.data() + n + k0,
-                k1 - k0);
-  if constexpr (kRot)
-    sum_and_clear(P.torque.data() + k0, nl.acc.torque.data() + k0, nl.acc.torque.data() + n + k0,
-                  k1 - k0);
-  profile_mark(prof, StepProfile::kSums, t);
   if constexpr (kInt == Integrator::kImplicitDamping) {
+    sum_and_clear(P.force.data() + k0, nl.acc.force.data() + k0, nl.acc.force.data() + n + k0,
+                  k1 - k0);
+    if constexpr (kRot)
+      sum_and_clear(P.torque.data() + k0, nl.acc.torque.data() + k0, nl.acc.torque.data() + n + k0,
+                    k1 - k0);
+    profile_mark(prof, StepProfile::kSums, t);
     // The damping blocks: the two block sums into the up half, then the walls' (integrators.hpp).
     Sym3* D = nl.acc.damping.data();
     for (std::size_t k = k0; k < k1; ++k) {
@@ -153,6 +154,19 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
       if constexpr (kRot) w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
     }
   } else {
+    // The sums and the new accelerations in one pass over the layer; the few grains with wall
+    // candidates get theirs again after the walls, from the same expressions (the same bits as
+    // sums, then walls, then every grain's acceleration).
+    Vec3a *sum_f = nl.acc.force.data(), *sum_t = nl.acc.torque.data();  // up at k, down at n + k
+    for (std::size_t k = k0; k < k1; ++k) {
+      P.force[k] = take_sum(sum_f[k], sum_f[n + k]);
+      a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
+      if constexpr (kRot) {
+        P.torque[k] = take_sum(sum_t[k], sum_t[n + k]);
+        w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+      }
+    }
+    profile_mark(prof, StepProfile::kSums, t);
 #if defined(__x86_64__) && defined(__GNUC__)
     if constexpr (kSimdWalls && std::is_same_v<Mat, UniformMaterial>)
       avx512::wall_range<Law>(P, walls, W, mat, dt, W.layer_begin[L], W.layer_begin[L + 1]);
@@ -160,11 +174,12 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
 #endif
       for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c)
         wall_contact<Law>(P, walls, W, mat, dt, c, P.force[W.grain[c]], P.torque[W.grain[c]]);
-    profile_mark(prof, StepProfile::kWalls, t);
-    for (std::size_t k = k0; k < k1; ++k) {
+    for (std::size_t c = W.layer_begin[L]; c < W.layer_begin[L + 1]; ++c) {
+      const std::size_t k = W.grain[c];
       a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
       if constexpr (kRot) w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
     }
+    profile_mark(prof, StepProfile::kWalls, t);
   }
   // (B) the integrator, component by component (one loop with the next step's start and one
   // without: a loop-invariant branch inside stops the vectoriser).
