@@ -53,8 +53,9 @@ class StepSchedule {
       run += cost[b];
       while (t < nthreads && run >= total * t / nthreads) range_[t++] = b + 1;
     }
+    // One thread climbs from the bottom: each layer is finished right after its own block.
     from_top_.assign(nthreads, 0);
-    for (int r = 0; r < nthreads; ++r)
+    for (int r = 0; r < nthreads && nthreads > 1; ++r)
       if (range_[r + 1] - range_[r] > 1) from_top_[r] = cost[range_[r + 1] - 1] > cost[range_[r]];
     for (int s = 0; s < 2; ++s) {
       if (claim_cap_ < nthreads) claims_[s] = std::make_unique<Claim[]>(nthreads);

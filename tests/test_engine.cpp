@@ -1329,6 +1329,11 @@ TEST(EngineSchedule, OwnersStartCostlyThievesTakeCheapEveryBlockOnce) {
   EXPECT_EQ(s.claim(1, 1), 4);
   s.reset_claims(0);
   EXPECT_EQ(s.claim(0, 0), 3);
+  // One thread climbs from the bottom whatever the costs.
+  StepSchedule one;
+  one.plan({1, 2, 4, 8}, 1);
+  for (int b = 0; b < 4; ++b) EXPECT_EQ(one.claim(0, 0), b);
+  EXPECT_EQ(one.claim(0, 0), -1);
 
   // Any interleaving of 3 threads over random costs: each block exactly once per step.
   std::mt19937 rng(7);
