@@ -75,6 +75,7 @@ constexpr std::uint64_t kSeed = 20240601;
 constexpr hf::PairParams kPaperMaterial{5e7, 0.01, 100, 0.1, 0.8, 0.6};
 constexpr double kDtPaper = 1e-6;        // s
 constexpr long kStepsPerIteration = 20;  // one run() call: a parallel region of 20 steps
+constexpr long kWarmupSteps = 100;       // time_steps(): at most, before timing
 constexpr double kFlowTime = 0.1;        // s of discharge before the flowing state is cached
 
 // The paper's hopper, grains on the lattice, not yet initialised.
@@ -365,6 +366,15 @@ void common_counters(benchmark::State& state, const hf::Engine& e, long steps_pe
 void time_steps(benchmark::State& state, const hf::Engine& start) {
   omp_set_num_threads(static_cast<int>(state.range(0)));
   hf::Engine e = start;
+  // Untimed warm-up: the first steps of a fresh copy (its first run() plans the schedule, and the
+  // flowing state is due for a list rebuild within 40 steps) cost about 50 ms on 1 thread. Timed,
+  // they halved the rate of a repetition of 2 iterations (40 steps) against one of 4; at perf-ab's
+  // 0.1 s Google Benchmark's choice between the two flipped between builds, and an unchanged step
+  // read as a 0.52-0.63x regression on 1 thread (2026-12-21). The next rebuild is ~400 steps on,
+  // so short runs time steps only. A bed at rest never rebuilds: at most kWarmupSteps.
+  for (const long r0 = e.neighbors.rebuilds;
+       e.step_count - start.step_count < kWarmupSteps && e.neighbors.rebuilds == r0;)
+    e.run(5);
   const long rebuilds0 = e.neighbors.rebuilds;
   for (auto _ : state) {
     hf_bench_inject_delay();
