@@ -288,21 +288,6 @@ HF_TARGET_AVX512 HF_INLINE void transpose8x8(const __m512d* a, __m512d* out) {
   }
 }
 
-// The running sums of the lower grain i (as LowerGrainSums, pair_chunked.hpp) in registers:
-// force and torque (256-bit), and the damping block (512-bit, implicit damping only).
-struct RunSums {
-  std::uint32_t i = ~0u;
-  __m256d f, t;
-  __m512d d;
-};
-template <bool kJac = false>
-HF_TARGET_AVX512 HF_INLINE void flush(RunSums& run, Vec3a* acc_f, Vec3a* acc_t, Sym3* acc_d) {
-  if (run.i == ~0u) return;
-  _mm256_store_pd(&acc_f[run.i].x, run.f);
-  _mm256_store_pd(&acc_t[run.i].x, run.t);
-  if constexpr (kJac) _mm512_store_pd(&acc_d[run.i].xx, run.d);
-}
-
 // a & b and a & ~b, lane by lane.
 template <int G>
 HF_TARGET_AVX512 HF_INLINE Mk<G> mand(const Mk<G>& a, const Mk<G>& b) {
@@ -426,7 +411,7 @@ HF_TARGET_AVX512 HF_INLINE void frictionless_states(const Mk<G>& on, std::uint8_
 // One chunk of 8 G consecutive pairs starting at p0.
 template <bool kDamped, bool kFriction, bool kJac, int G>
 HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
-                                      std::uint32_t p0, std::uint32_t split, RunSums& run) {
+                                      std::uint32_t p0, std::uint32_t split) {
   constexpr int kN = 8 * G;
   const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
@@ -547,39 +532,34 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   __m256d Fr[kN];
   rows(maskz(on, Fx), maskz(on, Fy), maskz(on, Fz), Fr);
 
-  // The sums in pair order (see pair_chunk): i's in registers over its run, j's in memory, each
-  // a padded Vec3a added as one 256-bit vector (the same three additions). Only the lanes in
-  // contact: the others hold +0, and adding +0 changes no sum (a sum that starts at +0 is never
-  // -0), so skipping them saves half the read-modify-writes of j's sums and changes no bit.
+  // The sums in pair order, as pair_one() adds them: each lane's force and torques into both
+  // grains' padded Vec3a sums in memory, one 256-bit read-modify-write each (the same three
+  // additions). Every lane, in contact or not: the others hold +0, and adding or subtracting +0
+  // changes no sum (a sum that starts at +0 is never -0), so the bits are pair_one()'s. No branch
+  // on the lane or on the lower grain: a run of i kept in registers cost a mispredicted branch
+  // at each change of i, more than the stores it saved.
   Vec3a* acc_f = nl.acc.force.data();
   Vec3a* acc_t = nl.acc.torque.data();
   Sym3* acc_d = nl.acc.damping.data();
   const std::size_t n = P.size();
-  std::uint32_t live = 0;
-  for (int g = 0; g < G; ++g) live |= static_cast<std::uint32_t>(on.m[g]) << (8 * g);
-  for (; live != 0; live &= live - 1) {
-    const int l = __builtin_ctz(live);
-    if (pp[l].i != run.i) {
-      flush<kJac>(run, acc_f, acc_t, acc_d);
-      run.i = pp[l].i;
-      run.f = _mm256_load_pd(&acc_f[run.i].x);
-      run.t = _mm256_load_pd(&acc_t[run.i].x);
-      if constexpr (kJac) run.d = _mm512_load_pd(&acc_d[run.i].xx);
-    }
-    const std::uint32_t j = pp[l].j;
+  for (int l = 0; l < kN; ++l) {
+    const std::uint32_t i = pp[l].i, j = pp[l].j;
     const std::size_t js = j + (j >= split ? n : 0);
-    double* af = &acc_f[js].x;
-    _mm256_store_pd(af, _mm256_add_pd(_mm256_load_pd(af), Fr[l]));
-    run.f = _mm256_sub_pd(run.f, Fr[l]);
+    double* fj = &acc_f[js].x;
+    double* fi = &acc_f[i].x;
+    _mm256_store_pd(fj, _mm256_add_pd(_mm256_load_pd(fj), Fr[l]));
+    _mm256_store_pd(fi, _mm256_sub_pd(_mm256_load_pd(fi), Fr[l]));
     if constexpr (kFriction) {
-      run.t = _mm256_sub_pd(run.t, Tir[l]);
-      double* at = &acc_t[js].x;
-      _mm256_store_pd(at, _mm256_sub_pd(_mm256_load_pd(at), Tjr[l]));
+      double* ti = &acc_t[i].x;
+      double* tj = &acc_t[js].x;
+      _mm256_store_pd(ti, _mm256_sub_pd(_mm256_load_pd(ti), Tir[l]));
+      _mm256_store_pd(tj, _mm256_sub_pd(_mm256_load_pd(tj), Tjr[l]));
     }
     if constexpr (kJac && kDamped) {
-      run.d = _mm512_add_pd(run.d, Dir[l]);
-      double* ad = &acc_d[js].xx;
-      _mm512_store_pd(ad, _mm512_add_pd(_mm512_load_pd(ad), Djr[l]));
+      double* di = &acc_d[i].xx;
+      double* dj = &acc_d[js].xx;
+      _mm512_store_pd(di, _mm512_add_pd(_mm512_load_pd(di), Dir[l]));
+      _mm512_store_pd(dj, _mm512_add_pd(_mm512_load_pd(dj), Djr[l]));
     }
   }
 }
@@ -595,13 +575,11 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
-  RunSums run;
-  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, kJac, 2>(P, nl, k, p0, split, run);
+  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, kJac, 2>(P, nl, k, p0, split);
   if (p0 + 8 <= p1) {
-    chunk<kDamped, kFriction, kJac, 1>(P, nl, k, p0, split, run);
+    chunk<kDamped, kFriction, kJac, 1>(P, nl, k, p0, split);
     p0 += 8;
   }
-  flush<kJac>(run, nl.acc.force.data(), nl.acc.torque.data(), nl.acc.damping.data());
   for (; p0 < p1; ++p0) pair_one<Law, UniformMaterial, kJac>(P, nl, mat, dt, p0, split);
 }
 
