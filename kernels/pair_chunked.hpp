@@ -25,20 +25,9 @@ namespace hf {
 
 inline constexpr int kLanes = 8;
 
-// The running sums of the lower grain i of the pairs being written back (see pair_chunk).
-struct LowerGrainSums {
-  std::uint32_t i = ~0u;
-  Vec3 f, t;
-  HF_INLINE void flush(Vec3a* acc_f, Vec3a* acc_t) const {
-    if (i == ~0u) return;
-    acc_f[i] = f;
-    acc_t[i] = t;
-  }
-};
-
 template <class Law, class Mat>
 HF_INLINE void pair_chunk(ParticleArrays& P, NeighborList& nl, const Mat& mat, double dt,
-                          std::uint32_t p0, int count, std::uint32_t split, LowerGrainSums& run) {
+                          std::uint32_t p0, int count, std::uint32_t split) {
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
   constexpr bool kUniform = std::is_same_v<Mat, UniformMaterial>;
@@ -221,23 +210,17 @@ HF_INLINE void pair_chunk(ParticleArrays& P, NeighborList& nl, const Mat& mat, d
       touching[p0 + l] = on ? kSticking : kApart;
     }
   }
-  // The sums, in pair order. Pairs are sorted by i, so grain i's sums stay in registers for its
-  // whole run of pairs (the same additions in the same order); j's go to memory. No j equals a
-  // live i: j > i, and an i-run begins only after every pair with that grain as j.
+  // The sums, in pair order, each grain's in memory as pair_block() adds them. A lane apart adds
+  // +0, which changes no sum (a sum that starts at +0 is never -0). No branch on the lower
+  // grain: keeping i's run in registers cost a mispredicted branch at each change of i.
   for (int l = 0; l < count; ++l) {
-    if (I[l] != run.i) {
-      run.flush(acc_f, acc_t);
-      run.i = I[l];
-      run.f = acc_f[run.i];
-      run.t = acc_t[run.i];
-    }
-    const std::uint32_t j = J[l];
+    const std::uint32_t i = I[l], j = J[l];
     const std::size_t js = j + (j >= split ? n : 0);
     const Vec3 F{fx[l], fy[l], fz[l]};
     acc_f[js] += F;
-    run.f -= F;
+    acc_f[i] -= F;
     if constexpr (kFriction) {
-      run.t -= Vec3{tix[l], tiy[l], tiz[l]};
+      acc_t[i] -= Vec3{tix[l], tiy[l], tiz[l]};
       acc_t[js] -= Vec3{tjx[l], tjy[l], tjz[l]};
     }
   }
@@ -249,11 +232,9 @@ HF_INLINE void pair_block_chunked(ParticleArrays& P, NeighborList& nl, const Mat
                                   int b) {
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
-  LowerGrainSums run;
   for (std::uint32_t p0 = nl.block_begin[b]; p0 < p1; p0 += kLanes)
     pair_chunk<Law>(P, nl, mat, dt, p0, static_cast<int>(std::min<std::uint32_t>(kLanes, p1 - p0)),
-                    split, run);
-  run.flush(nl.acc.force.data(), nl.acc.torque.data());
+                    split);
 }
 
 }  // namespace hf
