@@ -288,6 +288,22 @@ HF_TARGET_AVX512 HF_INLINE void transpose8x8(const __m512d* a, __m512d* out) {
   }
 }
 
+// The running sums of one lower grain i in registers over its run of pairs (the write-back
+// used on 2 or more threads, see pair_block): force and torque (256-bit), and the damping block
+// (512-bit, implicit damping only).
+struct RunSums {
+  std::uint32_t i = ~0u;
+  __m256d f, t;
+  __m512d d;
+};
+template <bool kJac = false>
+HF_TARGET_AVX512 HF_INLINE void flush(RunSums& run, Vec3a* acc_f, Vec3a* acc_t, Sym3* acc_d) {
+  if (run.i == ~0u) return;
+  _mm256_store_pd(&acc_f[run.i].x, run.f);
+  _mm256_store_pd(&acc_t[run.i].x, run.t);
+  if constexpr (kJac) _mm512_store_pd(&acc_d[run.i].xx, run.d);
+}
+
 // a & b and a & ~b, lane by lane.
 template <int G>
 HF_TARGET_AVX512 HF_INLINE Mk<G> mand(const Mk<G>& a, const Mk<G>& b) {
@@ -408,10 +424,11 @@ HF_TARGET_AVX512 HF_INLINE void frictionless_states(const Mk<G>& on, std::uint8_
   }
 }
 
-// One chunk of 8 G consecutive pairs starting at p0.
-template <bool kDamped, bool kFriction, bool kJac, int G>
+// One chunk of 8 G consecutive pairs starting at p0. kRuns: the write-back keeps the lower
+// grain's sums in `run` (see pair_block).
+template <bool kDamped, bool kFriction, bool kJac, int G, bool kRuns>
 HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
-                                      std::uint32_t p0, std::uint32_t split) {
+                                      std::uint32_t p0, std::uint32_t split, RunSums& run) {
   constexpr int kN = 8 * G;
   const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
@@ -542,6 +559,38 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   Vec3a* acc_t = nl.acc.torque.data();
   Sym3* acc_d = nl.acc.damping.data();
   const std::size_t n = P.size();
+  if constexpr (kRuns) {
+    // i's sums in registers over its run of pairs, j's in memory, only the lanes in contact (the
+    // same additions in the same order).
+    std::uint32_t live = 0;
+    for (int g = 0; g < G; ++g) live |= static_cast<std::uint32_t>(on.m[g]) << (8 * g);
+    for (; live != 0; live &= live - 1) {
+      const int l = __builtin_ctz(live);
+      if (pp[l].i != run.i) {
+        flush<kJac>(run, acc_f, acc_t, acc_d);
+        run.i = pp[l].i;
+        run.f = _mm256_load_pd(&acc_f[run.i].x);
+        run.t = _mm256_load_pd(&acc_t[run.i].x);
+        if constexpr (kJac) run.d = _mm512_load_pd(&acc_d[run.i].xx);
+      }
+      const std::uint32_t j = pp[l].j;
+      const std::size_t js = j + (j >= split ? n : 0);
+      double* fj = &acc_f[js].x;
+      _mm256_store_pd(fj, _mm256_add_pd(_mm256_load_pd(fj), Fr[l]));
+      run.f = _mm256_sub_pd(run.f, Fr[l]);
+      if constexpr (kFriction) {
+        run.t = _mm256_sub_pd(run.t, Tir[l]);
+        double* tj = &acc_t[js].x;
+        _mm256_store_pd(tj, _mm256_sub_pd(_mm256_load_pd(tj), Tjr[l]));
+      }
+      if constexpr (kJac && kDamped) {
+        run.d = _mm512_add_pd(run.d, Dir[l]);
+        double* dj = &acc_d[js].xx;
+        _mm512_store_pd(dj, _mm512_add_pd(_mm512_load_pd(dj), Djr[l]));
+      }
+    }
+    return;
+  }
   for (int l = 0; l < kN; ++l) {
     const std::uint32_t i = pp[l].i, j = pp[l].j;
     const std::size_t js = j + (j >= split ? n : 0);
@@ -565,9 +614,14 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
 }
 
 // Block b: chunks of 16 pairs, then one of 8, in vector registers, the remainder pair by pair.
+// runs: the write-back keeps each lower grain's sums in registers over its run of pairs, with a
+// branch at each change of grain; else every lane is added in memory without a branch. The same
+// bits either way. The branch-free one is 8-9 % faster on one thread (a mispredicted branch about
+// once in four pairs) but was 1-3 % slower on two on this machine, so the engine takes it only on
+// one thread (docs/performance.md, "Where the time goes").
 template <class Law, bool kJac = false>
 HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const UniformMaterial& mat,
-                                 double dt, int b) {
+                                 double dt, int b, bool runs = false) {
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
   const PairConsts k{mat.p.E_eff, mat.p.A,    mat.p.k_t, mat.p.gamma_t,
@@ -575,10 +629,22 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
-  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, kJac, 2>(P, nl, k, p0, split);
-  if (p0 + 8 <= p1) {
-    chunk<kDamped, kFriction, kJac, 1>(P, nl, k, p0, split);
-    p0 += 8;
+  RunSums run;
+  if (runs) {
+    for (; p0 + 16 <= p1; p0 += 16)
+      chunk<kDamped, kFriction, kJac, 2, true>(P, nl, k, p0, split, run);
+    if (p0 + 8 <= p1) {
+      chunk<kDamped, kFriction, kJac, 1, true>(P, nl, k, p0, split, run);
+      p0 += 8;
+    }
+    flush<kJac>(run, nl.acc.force.data(), nl.acc.torque.data(), nl.acc.damping.data());
+  } else {
+    for (; p0 + 16 <= p1; p0 += 16)
+      chunk<kDamped, kFriction, kJac, 2, false>(P, nl, k, p0, split, run);
+    if (p0 + 8 <= p1) {
+      chunk<kDamped, kFriction, kJac, 1, false>(P, nl, k, p0, split, run);
+      p0 += 8;
+    }
   }
   for (; p0 < p1; ++p0) pair_one<Law, UniformMaterial, kJac>(P, nl, mat, dt, p0, split);
 }
