@@ -613,6 +613,23 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   }
 }
 
+// Pairs p0 .. p1 of a block in chunks of 16, then one of 8; returns where the remainder starts.
+template <bool kDamped, bool kFriction, bool kJac, bool kRuns>
+HF_TARGET_AVX512 HF_INLINE std::uint32_t chunks(ParticleArrays& P, NeighborList& nl,
+                                                const PairConsts& k, std::uint32_t p0,
+                                                std::uint32_t p1, std::uint32_t split) {
+  RunSums run;
+  for (; p0 + 16 <= p1; p0 += 16)
+    chunk<kDamped, kFriction, kJac, 2, kRuns>(P, nl, k, p0, split, run);
+  if (p0 + 8 <= p1) {
+    chunk<kDamped, kFriction, kJac, 1, kRuns>(P, nl, k, p0, split, run);
+    p0 += 8;
+  }
+  if constexpr (kRuns)
+    flush<kJac>(run, nl.acc.force.data(), nl.acc.torque.data(), nl.acc.damping.data());
+  return p0;
+}
+
 // Block b: chunks of 16 pairs, then one of 8, in vector registers, the remainder pair by pair.
 // runs: the write-back keeps each lower grain's sums in registers over its run of pairs, with a
 // branch at each change of grain; else every lane is added in memory without a branch. The same
@@ -629,23 +646,8 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
-  RunSums run;
-  if (runs) {
-    for (; p0 + 16 <= p1; p0 += 16)
-      chunk<kDamped, kFriction, kJac, 2, true>(P, nl, k, p0, split, run);
-    if (p0 + 8 <= p1) {
-      chunk<kDamped, kFriction, kJac, 1, true>(P, nl, k, p0, split, run);
-      p0 += 8;
-    }
-    flush<kJac>(run, nl.acc.force.data(), nl.acc.torque.data(), nl.acc.damping.data());
-  } else {
-    for (; p0 + 16 <= p1; p0 += 16)
-      chunk<kDamped, kFriction, kJac, 2, false>(P, nl, k, p0, split, run);
-    if (p0 + 8 <= p1) {
-      chunk<kDamped, kFriction, kJac, 1, false>(P, nl, k, p0, split, run);
-      p0 += 8;
-    }
-  }
+  p0 = runs ? chunks<kDamped, kFriction, kJac, true>(P, nl, k, p0, p1, split)
+            : chunks<kDamped, kFriction, kJac, false>(P, nl, k, p0, p1, split);
   for (; p0 < p1; ++p0) pair_one<Law, UniformMaterial, kJac>(P, nl, mat, dt, p0, split);
 }
 
