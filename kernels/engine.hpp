@@ -145,8 +145,10 @@ class Engine {
     eval_forces_(*this, 0.0);  // outside a parallel region the kernels run serially
     const bool rot = settings.friction;
     for (std::size_t k = 0; k < particles.size(); ++k) {
-      particles.acc[k] = particles.inv_mass[k] * particles.force[k] + settings.gravity;
-      if (rot) particles.alpha[k] = particles.inv_inertia[k] * particles.torque[k];
+      particles.derivs.set(Deriv::kAcc, k,
+                           particles.inv_mass[k] * particles.force[k] + settings.gravity);
+      if (rot)
+        particles.derivs.set(Deriv::kAlpha, k, particles.inv_inertia[k] * particles.torque[k]);
     }
   }
 

@@ -4,7 +4,8 @@
 //
 // Three passes over the layer's contiguous grains: (A) forces (block sums, then wall contacts)
 // and the new accelerations into a small per-thread buffer; (B) the integrator over the layer's
-// state as flat arrays of doubles, the same operations on every component, so the compiler
+// state as flat arrays of doubles (positions, velocities, spins) and blocks of 8 components of
+// the six derivatives (particles.hpp), the same operations on every component, so the compiler
 // vectorises it; (C) per grain, the skin check. Every number gets exactly the operations of
 // end_step() and begin_step() (integrators.hpp), so the bits are those of the per-grain functions.
 #pragma once
@@ -33,11 +34,14 @@ inline const double* flat(const Vec3* v) {
   return reinterpret_cast<const double*>(v);
 }
 
-// The layer's state as flat double arrays (x, y, z of every grain in turn), and the new
-// accelerations.
+// The components a layer pass works on: positions, velocities and angular velocities as flat
+// arrays (component q at [q]), the derivatives in their blocks (particles.hpp), and the new
+// accelerations of the layer (component q at [q - q_begin]).
 struct IntegratorArrays {
   const double *A, *Wn;
-  double *x, *v, *a, *b, *s, *w, *al, *aj, *as;
+  double *x, *v, *w;
+  DerivBlock* blocks;
+  std::size_t q_begin, q_end;
 };
 
 // out[k] = up[k] + down[k] for count grains, both sums cleared (take_sum, forces.hpp).
@@ -45,70 +49,80 @@ HF_INLINE void sum_and_clear(Vec3* out, Vec3a* up, Vec3a* down, std::size_t coun
   for (std::size_t k = 0; k < count; ++k) out[k] = take_sum(up[k], down[k]);
 }
 
-// end_step() and, if kNext, begin_step() on every component (integrators.hpp, the same
-// operations in the same order).
+// end_step() and, if kNext, begin_step() on lanes l0 .. l1 of the block of components from q0
+// on (integrators.hpp, the same operations in the same order). x, v, w point at component q0,
+// A and Wn at component q0 + l0.
 template <Integrator kInt, bool kRot, bool kNext>
-HF_INLINE void integrate_flat(const IntegratorArrays& r, std::size_t m, double dt) {
-  const double* A = r.A;
-  double *x = r.x, *v = r.v, *a = r.a;
+HF_INLINE void integrate_lanes(DerivBlock& B, double* x, double* v, double* w, const double* A,
+                               const double* Wn, int l0, int l1, double dt) {
+  double *a = B.f[0], *al = B.f[3];
   if constexpr (kInt == Integrator::kGear) {
     const double c0 = 19.0 / 240.0 * dt * dt, c1 = 3.0 / 8.0 * dt, c3 = 1.5 / dt,
                  c4 = 1.0 / (dt * dt);
     const double h2 = dt * dt / 2, h3 = dt * dt * dt / 6, h4 = dt * dt * dt * dt / 24;
-    double *b = r.b, *s = r.s;
+    double *b = B.f[1], *s = B.f[2], *aj = B.f[4], *as = B.f[5];
 #pragma omp simd
-    for (std::size_t q = 0; q < m; ++q) {
-      const double da = A[q] - a[q];
-      x[q] += c0 * da;
-      v[q] += c1 * da;
-      a[q] = A[q];
-      b[q] += c3 * da;
-      s[q] += c4 * da;
+    for (int l = l0; l < l1; ++l) {
+      const double da = A[l - l0] - a[l];
+      x[l] += c0 * da;
+      v[l] += c1 * da;
+      a[l] = A[l - l0];
+      b[l] += c3 * da;
+      s[l] += c4 * da;
       if constexpr (kNext) {
-        x[q] += dt * v[q] + h2 * a[q] + h3 * b[q] + h4 * s[q];
-        v[q] += dt * a[q] + h2 * b[q] + h3 * s[q];
-        a[q] += dt * b[q] + h2 * s[q];
-        b[q] += dt * s[q];
+        x[l] += dt * v[l] + h2 * a[l] + h3 * b[l] + h4 * s[l];
+        v[l] += dt * a[l] + h2 * b[l] + h3 * s[l];
+        a[l] += dt * b[l] + h2 * s[l];
+        b[l] += dt * s[l];
       }
-    }
-    if constexpr (kRot) {
-      const double* Wn = r.Wn;
-      double *w = r.w, *al = r.al, *aj = r.aj, *as = r.as;
-#pragma omp simd
-      for (std::size_t q = 0; q < m; ++q) {
-        const double da = Wn[q] - al[q];
-        w[q] += c1 * da;
-        al[q] = Wn[q];
-        aj[q] += c3 * da;
-        as[q] += c4 * da;
+      if constexpr (kRot) {
+        const double dw = Wn[l - l0] - al[l];
+        w[l] += c1 * dw;
+        al[l] = Wn[l - l0];
+        aj[l] += c3 * dw;
+        as[l] += c4 * dw;
         if constexpr (kNext) {
-          w[q] += dt * al[q] + h2 * aj[q] + h3 * as[q];
-          al[q] += dt * aj[q] + h2 * as[q];
-          aj[q] += dt * as[q];
+          w[l] += dt * al[l] + h2 * aj[l] + h3 * as[l];
+          al[l] += dt * aj[l] + h2 * as[l];
+          aj[l] += dt * as[l];
         }
       }
     }
   } else {
     const double hdt = 0.5 * dt;
 #pragma omp simd
-    for (std::size_t q = 0; q < m; ++q) {
-      a[q] = A[q];
-      v[q] += hdt * a[q];
+    for (int l = l0; l < l1; ++l) {
+      a[l] = A[l - l0];
+      v[l] += hdt * a[l];
       if constexpr (kNext) {
-        v[q] += hdt * a[q];
-        x[q] += dt * v[q];
+        v[l] += hdt * a[l];
+        x[l] += dt * v[l];
+      }
+      if constexpr (kRot) {
+        al[l] = Wn[l - l0];
+        w[l] += hdt * al[l];
+        if constexpr (kNext) w[l] += hdt * al[l];
       }
     }
-    if constexpr (kRot) {
-      const double* Wn = r.Wn;
-      double *w = r.w, *al = r.al;
-#pragma omp simd
-      for (std::size_t q = 0; q < m; ++q) {
-        al[q] = Wn[q];
-        w[q] += hdt * al[q];
-        if constexpr (kNext) w[q] += hdt * al[q];
-      }
-    }
+  }
+}
+
+// The layer's components block by block: whole blocks with a fixed count of 8 lanes (one vector
+// per operation), the partial blocks at the layer's two ends lane by lane.
+template <Integrator kInt, bool kRot, bool kNext>
+HF_INLINE void integrate_flat(const IntegratorArrays& r, double dt) {
+  const std::size_t qs = r.q_begin, qe = r.q_end;
+  for (std::size_t q0 = qs & ~std::size_t{7}; q0 < qe; q0 += 8) {
+    const int l0 = q0 < qs ? static_cast<int>(qs - q0) : 0;
+    const int l1 = q0 + 8 <= qe ? 8 : static_cast<int>(qe - q0);
+    DerivBlock& B = r.blocks[q0 >> 3];
+    const std::size_t o = q0 + l0 - qs;  // the first lane's index in A and Wn
+    if (l0 == 0 && l1 == 8)
+      integrate_lanes<kInt, kRot, kNext>(B, r.x + q0, r.v + q0, r.w + q0, r.A + o, r.Wn + o, 0, 8,
+                                         dt);
+    else
+      integrate_lanes<kInt, kRot, kNext>(B, r.x + q0, r.v + q0, r.w + q0, r.A + o, r.Wn + o, l0, l1,
+                                         dt);
   }
 }
 
@@ -183,13 +197,13 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
   }
   // (B) the integrator, component by component (one loop with the next step's start and one
   // without: a loop-invariant branch inside stops the vectoriser).
-  IntegratorArrays arr{flat(a_new),       flat(w_new),       flat(P.pos, k0),  flat(P.vel, k0),
-                       flat(P.acc, k0),   flat(P.jerk, k0),  flat(P.snap, k0), flat(P.omega, k0),
-                       flat(P.alpha, k0), flat(P.ajerk, k0), flat(P.asnap, k0)};
+  IntegratorArrays arr{flat(a_new),    flat(w_new),      flat(P.pos, 0),
+                       flat(P.vel, 0), flat(P.omega, 0), P.derivs.blocks.data(),
+                       3 * k0,         3 * k0 + m};
   if (next)
-    integrate_flat<kInt, kRot, true>(arr, m, dt);
+    integrate_flat<kInt, kRot, true>(arr, dt);
   else
-    integrate_flat<kInt, kRot, false>(arr, m, dt);
+    integrate_flat<kInt, kRot, false>(arr, dt);
   // (C) the skin check of the next step.
   int over = 0;
   if (next) {

@@ -72,26 +72,44 @@ namespace verlet {
 // does; that makes velocity-dependent damping first-order accurate, the price of the cheaper
 // scheme.
 HF_INLINE void kick_drift_one(ParticleArrays& P, std::size_t k, double dt, bool rotation) {
-  P.vel[k] += (0.5 * dt) * P.acc[k];
+  P.vel[k] += (0.5 * dt) * P.derivs.get(Deriv::kAcc, k);
   P.pos[k] += dt * P.vel[k];
-  if (rotation) P.omega[k] += (0.5 * dt) * P.alpha[k];
+  if (rotation) P.omega[k] += (0.5 * dt) * P.derivs.get(Deriv::kAlpha, k);
 }
 HF_INLINE void kick_one(ParticleArrays& P, std::size_t k, double dt, Vec3 gravity, bool rotation) {
-  P.acc[k] = P.inv_mass[k] * P.force[k] + gravity;
-  P.vel[k] += (0.5 * dt) * P.acc[k];
+  const Vec3 a = P.inv_mass[k] * P.force[k] + gravity;
+  P.derivs.set(Deriv::kAcc, k, a);
+  P.vel[k] += (0.5 * dt) * a;
   if (rotation) {
-    P.alpha[k] = P.inv_inertia[k] * P.torque[k];
-    P.omega[k] += (0.5 * dt) * P.alpha[k];
+    const Vec3 al = P.inv_inertia[k] * P.torque[k];
+    P.derivs.set(Deriv::kAlpha, k, al);
+    P.omega[k] += (0.5 * dt) * al;
   }
 }
 }  // namespace verlet
+
+// A grain's derivatives as Vec3 values for the per-grain functions below (the same numbers, so
+// the same bits as the layer pass of finish.hpp), and back.
+struct GrainDerivs {
+  Vec3 v[kDerivs];
+  GrainDerivs(const ParticleArrays& P, std::size_t k) {
+    for (int d = 0; d < kDerivs; ++d) v[d] = P.derivs.get(static_cast<Deriv>(d), k);
+  }
+  Vec3& operator[](Deriv d) { return v[static_cast<int>(d)]; }
+  void store(ParticleArrays& P, std::size_t k) const {
+    for (int d = 0; d < kDerivs; ++d) P.derivs.set(static_cast<Deriv>(d), k, v[d]);
+  }
+};
 
 // The start of a step for grain k: Gear prediction, or Verlet's kick and drift.
 template <Integrator kInt, bool kRotation>
 HF_INLINE void begin_step(ParticleArrays& P, std::size_t k, double dt) {
   if constexpr (kInt == Integrator::kGear) {
-    gear::predict_one(P.pos[k], P.vel[k], P.acc[k], P.jerk[k], P.snap[k], dt);
-    if constexpr (kRotation) gear::predict_rate(P.omega[k], P.alpha[k], P.ajerk[k], P.asnap[k], dt);
+    GrainDerivs D(P, k);
+    gear::predict_one(P.pos[k], P.vel[k], D[Deriv::kAcc], D[Deriv::kJerk], D[Deriv::kSnap], dt);
+    if constexpr (kRotation)
+      gear::predict_rate(P.omega[k], D[Deriv::kAlpha], D[Deriv::kAjerk], D[Deriv::kAsnap], dt);
+    D.store(P, k);
   } else {
     verlet::kick_drift_one(P, k, dt, kRotation);
   }
@@ -103,11 +121,13 @@ template <Integrator kInt, bool kRotation>
 HF_INLINE void end_step(ParticleArrays& P, std::size_t k, double dt, Vec3 gravity) {
   static_assert(kInt != Integrator::kImplicitDamping, "needs the damping blocks: finish.hpp");
   if constexpr (kInt == Integrator::kGear) {
-    gear::correct_one(P.pos[k], P.vel[k], P.acc[k], P.jerk[k], P.snap[k],
+    GrainDerivs D(P, k);
+    gear::correct_one(P.pos[k], P.vel[k], D[Deriv::kAcc], D[Deriv::kJerk], D[Deriv::kSnap],
                       P.inv_mass[k] * P.force[k] + gravity, dt);
     if constexpr (kRotation)
-      gear::correct_rate(P.omega[k], P.alpha[k], P.ajerk[k], P.asnap[k],
+      gear::correct_rate(P.omega[k], D[Deriv::kAlpha], D[Deriv::kAjerk], D[Deriv::kAsnap],
                          P.inv_inertia[k] * P.torque[k], dt);
+    D.store(P, k);
   } else {
     verlet::kick_one(P, k, dt, gravity, kRotation);
   }

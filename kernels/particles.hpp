@@ -11,14 +11,60 @@
 
 namespace hf {
 
+// The higher time derivatives the integrators carry: acceleration, jerk and snap of the
+// position (m/s^2, m/s^3, m/s^4) and of the angular velocity (rad/s^2, ^3, ^4).
+enum class Deriv : int { kAcc, kJerk, kSnap, kAlpha, kAjerk, kAsnap };
+constexpr int kDerivs = 6;
+
+// One line (64 bytes) of each of the six derivatives, for 8 consecutive components of the flat
+// arrays (x, y, z of grain after grain).
+struct alignas(64) DerivBlock {
+  double f[kDerivs][8];
+};
+
+// The six derivatives of every grain, interleaved by blocks of 8 components: component q of
+// derivative d is blocks[q / 8].f[d][q % 8]. The integrator's pass then streams one array where
+// it streamed six (a layer's Gear update on this VM, 20000 grains from the last-level cache:
+// 6.0 instead of 9.0 ns per grain); Verlet, which reads acc and alpha only, touches only their
+// lines.
+struct GearDerivs {
+  std::vector<DerivBlock> blocks;
+
+  static std::size_t blocks_for(std::size_t n) { return (3 * n + 7) / 8; }
+  // Grows or shrinks to n grains; new components are 0.
+  void resize(std::size_t n) { blocks.resize(blocks_for(n)); }
+  HF_INLINE double& at(Deriv d, std::size_t q) {
+    return blocks[q >> 3].f[static_cast<int>(d)][q & 7];
+  }
+  HF_INLINE double at(Deriv d, std::size_t q) const {
+    return blocks[q >> 3].f[static_cast<int>(d)][q & 7];
+  }
+  HF_INLINE Vec3 get(Deriv d, std::size_t k) const {
+    return {at(d, 3 * k), at(d, 3 * k + 1), at(d, 3 * k + 2)};
+  }
+  HF_INLINE void set(Deriv d, std::size_t k, Vec3 v) {
+    at(d, 3 * k) = v.x;
+    at(d, 3 * k + 1) = v.y;
+    at(d, 3 * k + 2) = v.z;
+  }
+  // One derivative of grains 0 .. n - 1 as a plain array (checkpoints, tests), and back.
+  std::vector<Vec3> column(Deriv d, std::size_t n) const {
+    std::vector<Vec3> v(n);
+    for (std::size_t k = 0; k < n; ++k) v[k] = get(d, k);
+    return v;
+  }
+  void set_column(Deriv d, const std::vector<Vec3>& v) {
+    for (std::size_t k = 0; k < v.size(); ++k) set(d, k, v[k]);
+  }
+};
+
 struct ParticleArrays {
-  // Translation: position and its time derivatives up to 4th order (Gear keeps all of them;
-  // Verlet uses pos, vel, acc only). Units: m, m/s, m/s^2, m/s^3, m/s^4.
-  std::vector<Vec3> pos, vel, acc, jerk, snap;
-  // Rotation: angular velocity (rad/s) and its derivatives. A sphere's orientation never enters
-  // a force, so the rotation angle itself is not integrated (it would cost a fifth of the
-  // rotational Gear traffic for nothing).
-  std::vector<Vec3> omega, alpha, ajerk, asnap;
+  // Translation: position and velocity (m, m/s); rotation: angular velocity (rad/s). Their
+  // higher derivatives are in `derivs` (Gear keeps all of them; Verlet uses acc and alpha only).
+  // A sphere's orientation never enters a force, so the rotation angle itself is not integrated
+  // (it would cost a fifth of the rotational Gear traffic for nothing).
+  std::vector<Vec3> pos, vel, omega;
+  GearDerivs derivs;
   std::vector<Vec3> force, torque;                          // N, N m; accumulated each step
   std::vector<double> radius, mass, inv_mass, inv_inertia;  // m, kg, 1/kg, 1/(kg m^2)
   std::vector<std::uint32_t> id;
@@ -30,15 +76,12 @@ struct ParticleArrays {
   void add(std::uint32_t pid, Vec3 x, Vec3 v, Vec3 w, double r, double density, std::uint8_t mat) {
     const double m = density * 4.0 / 3.0 * M_PI * r * r * r;
     const double inertia = 0.4 * m * r * r;
+    const std::size_t k = pos.size();
     pos.push_back(x);
     vel.push_back(v);
-    acc.push_back({});
-    jerk.push_back({});
-    snap.push_back({});
     omega.push_back(w);
-    alpha.push_back({});
-    ajerk.push_back({});
-    asnap.push_back({});
+    derivs.resize(k + 1);
+    for (int d = 0; d < kDerivs; ++d) derivs.set(static_cast<Deriv>(d), k, {});
     force.push_back({});
     torque.push_back({});
     radius.push_back(r);
@@ -61,6 +104,7 @@ struct ParticleArrays {
       for (auto& v : scratch_d_) v.resize(n);
       scratch_id_.resize(n);
       scratch_mat_.resize(n);
+      scratch_derivs_.resize(n);
     }
 #pragma omp for schedule(static)
     for (std::size_t k = 0; k < n; ++k) {
@@ -69,6 +113,8 @@ struct ParticleArrays {
         scratch_v_[f][k] = (this->*kVec3Fields[f])[o];
       for (std::size_t f = 0; f < std::size(kDoubleFields); ++f)
         scratch_d_[f][k] = (this->*kDoubleFields[f])[o];
+      for (int d = 0; d < kDerivs; ++d)
+        scratch_derivs_.set(static_cast<Deriv>(d), k, derivs.get(static_cast<Deriv>(d), o));
       scratch_id_[k] = id[o];
       scratch_mat_[k] = material[o];
     }
@@ -80,6 +126,7 @@ struct ParticleArrays {
         (this->*kDoubleFields[f]).swap(scratch_d_[f]);
       id.swap(scratch_id_);
       material.swap(scratch_mat_);
+      derivs.blocks.swap(scratch_derivs_.blocks);
     }
   }
 
@@ -95,11 +142,9 @@ struct ParticleArrays {
  private:
   using Vec3Field = std::vector<Vec3> ParticleArrays::*;
   using DoubleField = std::vector<double> ParticleArrays::*;
-  static constexpr Vec3Field kVec3Fields[] = {
-      &ParticleArrays::pos,   &ParticleArrays::vel,   &ParticleArrays::acc,
-      &ParticleArrays::jerk,  &ParticleArrays::snap,  &ParticleArrays::omega,
-      &ParticleArrays::alpha, &ParticleArrays::ajerk, &ParticleArrays::asnap,
-      &ParticleArrays::force, &ParticleArrays::torque};
+  static constexpr Vec3Field kVec3Fields[] = {&ParticleArrays::pos, &ParticleArrays::vel,
+                                              &ParticleArrays::omega, &ParticleArrays::force,
+                                              &ParticleArrays::torque};
   static constexpr DoubleField kDoubleFields[] = {&ParticleArrays::radius, &ParticleArrays::mass,
                                                   &ParticleArrays::inv_mass,
                                                   &ParticleArrays::inv_inertia};
@@ -107,6 +152,7 @@ struct ParticleArrays {
   std::vector<double> scratch_d_[std::size(kDoubleFields)];
   std::vector<std::uint32_t> scratch_id_;
   std::vector<std::uint8_t> scratch_mat_;
+  GearDerivs scratch_derivs_;
 };
 
 }  // namespace hf

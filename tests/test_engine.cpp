@@ -261,11 +261,13 @@ OscState run_oscillator(Integrator integ, double dt, long nsteps, double xi0, do
   if (exact_start) {
     const double xi = xi0, xid = -v0;
     const double a = s.K * xi * std::sqrt(xi) / s.m - s.g;
-    EXPECT_NEAR(e.particles.acc[0].z, a, 1e-9 * std::abs(a) + 1e-12) << "init() acceleration";
+    EXPECT_NEAR(e.particles.derivs.get(Deriv::kAcc, 0).z, a, 1e-9 * std::abs(a) + 1e-12)
+        << "init() acceleration";
     const double xidd = -a;
-    e.particles.jerk[0] = {0, 0, 1.5 * s.K * std::sqrt(xi) * xid / s.m};
-    e.particles.snap[0] = {
-        0, 0, (0.75 * s.K * xid * xid / std::sqrt(xi) + 1.5 * s.K * std::sqrt(xi) * xidd) / s.m};
+    e.particles.derivs.set(Deriv::kJerk, 0, {0, 0, 1.5 * s.K * std::sqrt(xi) * xid / s.m});
+    e.particles.derivs.set(
+        Deriv::kSnap, 0,
+        {0, 0, (0.75 * s.K * xid * xid / std::sqrt(xi) + 1.5 * s.K * std::sqrt(xi) * xidd) / s.m});
   }
   OscState r{0, 0, true};
   for (long k = 0; k < nsteps; ++k) {
@@ -387,7 +389,10 @@ void expect_same_state(const Engine& a, const Engine& b) {
   EXPECT_TRUE(same_bits(a.particles.id, b.particles.id));
   EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
   EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
-  EXPECT_TRUE(same_bits(a.particles.acc, b.particles.acc));
+  for (int d = 0; d < kDerivs; ++d)
+    EXPECT_TRUE(same_bits(a.particles.derivs.column(static_cast<Deriv>(d), a.particles.size()),
+                          b.particles.derivs.column(static_cast<Deriv>(d), b.particles.size())))
+        << "derivative " << d;
   EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
   EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
   EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
@@ -845,8 +850,8 @@ void reference_run(ParticleArrays& R, const Engine& e, ReferenceHistory& H, long
   const EngineSettings& s = e.settings;
   reference_forces<PaperLaw>(R, e.walls, e.params, 0.0, H);
   for (std::size_t k = 0; k < R.size(); ++k) {
-    R.acc[k] = R.inv_mass[k] * R.force[k] + s.gravity;
-    R.alpha[k] = R.inv_inertia[k] * R.torque[k];
+    R.derivs.set(Deriv::kAcc, k, R.inv_mass[k] * R.force[k] + s.gravity);
+    R.derivs.set(Deriv::kAlpha, k, R.inv_inertia[k] * R.torque[k]);
   }
   for (long n = 0; n < steps; ++n) {
     for (std::size_t k = 0; k < R.size(); ++k)
@@ -1359,6 +1364,83 @@ TEST(EngineSchedule, OwnersStartCostlyThievesTakeCheapEveryBlockOnce) {
     }
     for (std::size_t b = 0; b < c.size(); ++b) ASSERT_EQ(seen[b], 1) << "block " << b;
   }
+}
+
+// The derivatives' blocks (GearDerivs, particles.hpp): a re-sort carries every grain's six
+// derivatives with it, serially and shared by 2 threads, and the layer pass of finish.hpp
+// (integrate_flat: whole blocks as vectors, the partial blocks at a layer's ends lane by lane)
+// gives the bits of the per-grain end_step() + begin_step() on every grain of the layer and
+// leaves every other grain alone, for layers that start and end anywhere in a block.
+ParticleArrays random_grains(std::size_t n, std::mt19937_64& g) {
+  ParticleArrays P;
+  for (std::uint32_t k = 0; k < n; ++k) {
+    P.add(k, random_vec(g, 0.1), random_vec(g, 0.5), random_vec(g, 100.0), paper_radius(g), kRho,
+          0);
+    for (int d = 0; d < kDerivs; ++d)
+      P.derivs.set(static_cast<Deriv>(d), k, random_vec(g, std::pow(10.0, 2 * d % 6)));
+    P.force[k] = random_vec(g, 1e-2);
+    P.torque[k] = random_vec(g, 1e-6);
+  }
+  return P;
+}
+
+TEST(GearDerivs, ResortCarriesEveryDerivative) {
+  std::mt19937_64 g(7);
+  for (int threads : {1, 2}) {
+    ParticleArrays P = random_grains(37, g);
+    const ParticleArrays before = P;
+    std::vector<std::uint32_t> order(P.size());
+    std::iota(order.begin(), order.end(), 0u);
+    std::shuffle(order.begin(), order.end(), g);
+#pragma omp parallel num_threads(threads)
+    P.permute(order);
+    ASSERT_EQ(P.derivs.blocks.size(), GearDerivs::blocks_for(P.size()));
+    for (std::size_t k = 0; k < P.size(); ++k)
+      for (int d = 0; d < kDerivs; ++d)
+        ASSERT_TRUE(P.derivs.get(static_cast<Deriv>(d), k) ==
+                    before.derivs.get(static_cast<Deriv>(d), order[k]))
+            << threads << " threads, grain " << k << ", derivative " << d;
+  }
+}
+
+template <Integrator kInt>
+void layer_pass_matches_per_grain() {
+  std::mt19937_64 g(11);
+  const double dt = 1e-6;
+  const Vec3 grav{0, 0, -9.81};
+  for (auto [k0, k1] :
+       {std::pair<std::size_t, std::size_t>{0, 40}, {3, 22}, {8, 16}, {5, 6}, {13, 40}, {1, 39}}) {
+    ParticleArrays P = random_grains(40, g);
+    ParticleArrays R = P;
+    std::vector<Vec3> a_new(k1 - k0), w_new(k1 - k0);
+    for (std::size_t k = k0; k < k1; ++k) {
+      a_new[k - k0] = P.inv_mass[k] * P.force[k] + grav;
+      w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+    }
+    const IntegratorArrays arr{&a_new[0].x,      &w_new[0].x,
+                               flat(P.pos, 0),   flat(P.vel, 0),
+                               flat(P.omega, 0), P.derivs.blocks.data(),
+                               3 * k0,           3 * k1};
+    integrate_flat<kInt, true, true>(arr, dt);
+    for (std::size_t k = k0; k < k1; ++k) {
+      end_step<kInt, true>(R, k, dt, grav);
+      begin_step<kInt, true>(R, k, dt);
+    }
+    const std::size_t n = P.size();
+    EXPECT_TRUE(same_bits(P.pos, R.pos)) << k0 << ".." << k1;
+    EXPECT_TRUE(same_bits(P.vel, R.vel)) << k0 << ".." << k1;
+    EXPECT_TRUE(same_bits(P.omega, R.omega)) << k0 << ".." << k1;
+    for (int d = 0; d < kDerivs; ++d)
+      EXPECT_TRUE(same_bits(P.derivs.column(static_cast<Deriv>(d), n),
+                            R.derivs.column(static_cast<Deriv>(d), n)))
+          << k0 << ".." << k1 << ", derivative " << d;
+  }
+}
+TEST(GearDerivs, LayerPassMatchesPerGrainGear) {
+  layer_pass_matches_per_grain<Integrator::kGear>();
+}
+TEST(GearDerivs, LayerPassMatchesPerGrainVerlet) {
+  layer_pass_matches_per_grain<Integrator::kVerlet>();
 }
 
 }  // namespace

@@ -364,7 +364,7 @@ std::int64_t checkpoint_step(const fs::path& dir, std::size_t expect_grains = kH
   hf::RunCounters c;
   hf::read_checkpoint((dir / "checkpoint.h5").string(), e, hc ? &*hc : nullptr, c);
   EXPECT_EQ(e.particles.size(), expect_grains) << dir;
-  EXPECT_EQ(e.particles.pos.size(), e.particles.asnap.size());
+  EXPECT_EQ(e.particles.derivs.blocks.size(), hf::GearDerivs::blocks_for(e.particles.size()));
   for (const Vec3& x : e.particles.pos) EXPECT_TRUE(std::isfinite(hf::norm(x)));
   EXPECT_LE(c.diagnostics_bytes, fs::file_size(dir / "diagnostics.csv"));
   return e.step_count;
@@ -455,9 +455,10 @@ void expect_cleanly_reinserted(const hf::Engine& e, const std::vector<std::uint3
     }
     EXPECT_TRUE(P.vel[k] == Vec3{}) << "grain " << id << " not at rest";
     EXPECT_TRUE(P.omega[k] == Vec3{}) << "grain " << id << " still spinning";
-    EXPECT_TRUE(P.jerk[k] == Vec3{} && P.snap[k] == Vec3{} && P.alpha[k] == Vec3{} &&
-                P.ajerk[k] == Vec3{} && P.asnap[k] == Vec3{})
-        << "grain " << id << " keeps Gear derivatives of its old motion";
+    for (hf::Deriv d : {hf::Deriv::kJerk, hf::Deriv::kSnap, hf::Deriv::kAlpha, hf::Deriv::kAjerk,
+                        hf::Deriv::kAsnap})
+      EXPECT_TRUE(P.derivs.get(d, k) == Vec3{}) << "grain " << id << " keeps Gear derivative "
+                                                << static_cast<int>(d) << " of its old motion";
     const hf::WallContacts& W = e.wall_contacts;
     for (std::size_t c = 0; c < W.size(); ++c)
       if (W.grain[c] == k) {

@@ -48,8 +48,11 @@ void get(hid_t f, const std::string& name, std::vector<T>& v) {
 
 // clang-format off
 #define HF_PARTICLE_FIELDS(X)                                                                   \
-  X(pos) X(vel) X(acc) X(jerk) X(snap) X(omega) X(alpha) X(ajerk) X(asnap) X(force)             \
-  X(torque) X(radius) X(mass) X(inv_mass) X(inv_inertia) X(id) X(material)
+  X(pos) X(vel) X(omega) X(force) X(torque) X(radius) X(mass) X(inv_mass) X(inv_inertia) X(id)  \
+  X(material)
+// The derivatives, stored blocked in memory (particles.hpp), one Vec3 dataset each in the file.
+#define HF_DERIV_FIELDS(X)                                                                      \
+  X(acc, kAcc) X(jerk, kJerk) X(snap, kSnap) X(alpha, kAlpha) X(ajerk, kAjerk) X(asnap, kAsnap)
 // clang-format on
 }  // namespace
 
@@ -79,6 +82,9 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
     const ParticleArrays& P = e.particles;
 #define X(name) put(f, "particles_" #name, P.name);
     HF_PARTICLE_FIELDS(X)
+#undef X
+#define X(name, d) put(f, "particles_" #name, P.derivs.column(Deriv::d, P.size()));
+    HF_DERIV_FIELDS(X)
 #undef X
     const NeighborList& nl = e.neighbors;
     h5::write_array(f, "neighbors_pairs", H5T_NATIVE_UINT32, nl.pairs.data(), nl.pairs.size(), 2);
@@ -147,6 +153,16 @@ void read_checkpoint(const std::string& path, Engine& e, HopperController* hoppe
     ParticleArrays& P = e.particles;
 #define X(name) get(f, "particles_" #name, P.name);
     HF_PARTICLE_FIELDS(X)
+#undef X
+    P.derivs.resize(P.size());
+    std::vector<Vec3> column;
+#define X(name, d)                                                                     \
+  get(f, "particles_" #name, column);                                                  \
+  if (column.size() != P.size())                                                       \
+    throw IoError("dataset particles_" #name " has " + std::to_string(column.size()) + \
+                  " rows for " + std::to_string(P.size()) + " grains");                \
+  P.derivs.set_column(Deriv::d, column);
+    HF_DERIV_FIELDS(X)
 #undef X
     NeighborList& nl = e.neighbors;
     nl.pairs.resize(h5::rows_of(f, "neighbors_pairs", 2));

@@ -290,8 +290,8 @@ class Runner {
     }
     ParticleArrays& P = e_.particles;
     if (spec_.engine.integrator == Integrator::kGear && from_integrator_ != Integrator::kGear)
-      for (auto* v : {&P.jerk, &P.snap, &P.ajerk, &P.asnap})
-        std::fill(v->begin(), v->end(), Vec3{});
+      for (Deriv d : {Deriv::kJerk, Deriv::kSnap, Deriv::kAjerk, Deriv::kAsnap})
+        for (std::size_t k = 0; k < P.size(); ++k) P.derivs.set(d, k, Vec3{});
     e_.resume();
   }
 

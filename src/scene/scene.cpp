@@ -245,9 +245,9 @@ int HopperController::reinsert(Engine& e) {
   else
     place_on_surface(e, out, std::move(solid), z_surf);
   for (std::size_t k : out) {
-    P.vel[k] = P.omega[k] = P.jerk[k] = P.snap[k] = Vec3{};
-    P.alpha[k] = P.ajerk[k] = P.asnap[k] = Vec3{};
-    P.acc[k] = e.settings.gravity;
+    P.vel[k] = P.omega[k] = Vec3{};
+    for (int d = 0; d < kDerivs; ++d) P.derivs.set(static_cast<Deriv>(d), k, Vec3{});
+    P.derivs.set(Deriv::kAcc, k, e.settings.gravity);
   }
   // Histories of moved grains end here: their contacts no longer exist.
   std::vector<std::uint8_t> moved(n, 0);
