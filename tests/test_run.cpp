@@ -39,6 +39,7 @@
 #include "engine.hpp"
 #include "io/checkpoint.hpp"
 #include "io/durable.hpp"
+#include "io/h5util.hpp"
 #include "io/snapshot_io.hpp"
 #include "run/version.hpp"
 #include "scene/config.hpp"
@@ -1700,6 +1701,44 @@ TEST(Reliability, FilesWithoutADigestAreRefusedAsUnverifiable) {
   hf::durable::seal(resealed);
   const std::string r = write("resealed.h5", resealed);
   EXPECT_NO_THROW(hf::read_snapshot(r));
+}
+
+// A checkpoint whose derivative has a row too few (what only a writer's bug could make, sealed
+// as valid): the reader names the dataset and both counts.
+TEST(Reliability, CheckpointDerivativeOfTheWrongLengthIsNamed) {
+  const fs::path& a = straight_run();
+  const hf::SceneSpec s = hf::load_scene((a / "scene.toml").string());
+  const fs::path d = fresh("short_derivative");
+  fs::create_directories(d);
+  const fs::path c = d / "checkpoint.h5";
+  fs::copy_file(a / "checkpoint.h5", c);
+  std::uint64_t n = 0;
+  {
+    // HDF5 finds its superblock after the 512-byte digest block and keeps the block as it is.
+    const hid_t f = H5Fopen(c.c_str(), H5F_ACC_RDWR, H5P_DEFAULT);
+    ASSERT_GE(f, 0);
+    n = hf::h5::rows_of(f, "particles_jerk", 3);
+    ASSERT_GT(n, 1u);
+    const std::vector<double> rows(3 * (n - 1), 0.0);
+    ASSERT_GE(H5Ldelete(f, "particles_jerk", H5P_DEFAULT), 0);
+    hf::h5::write_array(f, "particles_jerk", H5T_NATIVE_DOUBLE, rows.data(), n - 1, 3);
+    ASSERT_GE(H5Fclose(f), 0);
+  }
+  std::string bytes = slurp(c);
+  hf::durable::seal(bytes);
+  std::ofstream(c.string(), std::ios::binary | std::ios::trunc) << bytes;
+  hf::Engine e;
+  hf::build_structure(s, e);
+  auto hc = hf::make_hopper_controller(s, e);
+  hf::RunCounters rc;
+  try {
+    hf::read_checkpoint(c.string(), e, &*hc, rc);
+    ADD_FAILURE() << "a checkpoint with a short particles_jerk was read";
+  } catch (const hf::IoError& err) {
+    const std::string want = "dataset particles_jerk has " + std::to_string(n - 1) + " rows for " +
+                             std::to_string(n) + " grains";
+    EXPECT_NE(std::string(err.what()).find(want), std::string::npos) << err.what();
+  }
 }
 
 // A run written before digests (its HDF5 files plain): check names each file, seal gives them

@@ -54,6 +54,19 @@ void get(hid_t f, const std::string& name, std::vector<T>& v) {
 #define HF_DERIV_FIELDS(X)                                                                      \
   X(acc, kAcc) X(jerk, kJerk) X(snap, kSnap) X(alpha, kAlpha) X(ajerk, kAjerk) X(asnap, kAsnap)
 // clang-format on
+// The derivatives, one Vec3 dataset each, into P's blocks; each must have a row per grain.
+void get_derivs(hid_t f, ParticleArrays& P) {
+  P.derivs.resize(P.size());
+  std::vector<Vec3> column;
+#define X(name, d)                                                                     \
+  get(f, "particles_" #name, column);                                                  \
+  if (column.size() != P.size())                                                       \
+    throw IoError("dataset particles_" #name " has " + std::to_string(column.size()) + \
+                  " rows for " + std::to_string(P.size()) + " grains");                \
+  P.derivs.set_column(Deriv::d, column);
+  HF_DERIV_FIELDS(X)
+#undef X
+}
 }  // namespace
 
 std::string previous_checkpoint_path(const std::string& path) {
@@ -154,16 +167,7 @@ void read_checkpoint(const std::string& path, Engine& e, HopperController* hoppe
 #define X(name) get(f, "particles_" #name, P.name);
     HF_PARTICLE_FIELDS(X)
 #undef X
-    P.derivs.resize(P.size());
-    std::vector<Vec3> column;
-#define X(name, d)                                                                     \
-  get(f, "particles_" #name, column);                                                  \
-  if (column.size() != P.size())                                                       \
-    throw IoError("dataset particles_" #name " has " + std::to_string(column.size()) + \
-                  " rows for " + std::to_string(P.size()) + " grains");                \
-  P.derivs.set_column(Deriv::d, column);
-    HF_DERIV_FIELDS(X)
-#undef X
+    get_derivs(f, P);
     NeighborList& nl = e.neighbors;
     nl.pairs.resize(h5::rows_of(f, "neighbors_pairs", 2));
     h5::read_array(f, "neighbors_pairs", H5T_NATIVE_UINT32, nl.pairs.data());
