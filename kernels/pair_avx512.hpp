@@ -549,12 +549,8 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   __m256d Fr[kN];
   rows(maskz(on, Fx), maskz(on, Fy), maskz(on, Fz), Fr);
 
-  // The sums in pair order, as pair_one() adds them: each lane's force and torques into both
-  // grains' padded Vec3a sums in memory, one 256-bit read-modify-write each (the same three
-  // additions). Every lane, in contact or not: the others hold +0, and adding or subtracting +0
-  // changes no sum (a sum that starts at +0 is never -0), so the bits are pair_one()'s. No branch
-  // on the lane or on the lower grain: a run of i kept in registers cost a mispredicted branch
-  // at each change of i, more than the stores it saved.
+  // The sums in pair order, as pair_one() adds them (the same additions in the same order, so
+  // pair_one()'s bits), by one of the two write-backs pair_block chooses between.
   Vec3a* acc_f = nl.acc.force.data();
   Vec3a* acc_t = nl.acc.torque.data();
   Sym3* acc_d = nl.acc.damping.data();
@@ -591,6 +587,10 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
     }
     return;
   }
+  // Branch-free: each lane's force and torques into both grains' padded Vec3a sums in memory,
+  // one 256-bit read-modify-write each. Every lane, in contact or not: the others hold +0, and
+  // adding or subtracting +0 changes no sum (a sum that starts at +0 is never -0). No branch on
+  // the lane or on the lower grain.
   for (int l = 0; l < kN; ++l) {
     const std::uint32_t i = pp[l].i, j = pp[l].j;
     const std::size_t js = j + (j >= split ? n : 0);
