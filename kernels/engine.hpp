@@ -233,9 +233,14 @@ class Engine {
     int v[2] = {0, 0};
   };
   std::vector<MovedFlag> moved_;
-  // Per thread: the new accelerations of the layer being finished (finish.hpp).
+  // Per thread: the new accelerations of the layer being finished (finish.hpp). A layer's
+  // component q is put at double q mod 8 of a line (see at()), so the integrator's whole blocks
+  // of 8 components read one aligned line of each, as they do of positions and velocities.
   struct LayerScratch {
-    std::vector<Vec3> a_new, w_new;
+    Vec3Array a_new, w_new;  // 3 spare grains for the shift
+    static Vec3* at(Vec3Array& v, std::size_t k0) {
+      return reinterpret_cast<Vec3*>(reinterpret_cast<double*>(v.data()) + (3 * k0 & 7));
+    }
   };
   std::vector<LayerScratch> scratch_;
   std::uint8_t grain_material_ = 0;  // every grain's, when GrainsUniform is chosen
@@ -276,9 +281,9 @@ class Engine {
       widest = std::max<std::size_t>(widest, nl.layer_begin[b + 1] - nl.layer_begin[b]);
     scratch_.resize(std::max<std::size_t>(scratch_.size(), nthreads));
     for (LayerScratch& sc : scratch_)
-      if (sc.a_new.size() < widest) {
-        sc.a_new.resize(widest);
-        sc.w_new.resize(widest);
+      if (sc.a_new.size() < widest + 3) {
+        sc.a_new.resize(widest + 3);
+        sc.w_new.resize(widest + 3);
       }
   }
 
@@ -287,17 +292,20 @@ class Engine {
   static void finish_layer(Engine& e, const Mat& mat, int L, bool next, int tid, int& moved,
                            StepProfile::Thread* prof) {
     LayerScratch& sc = e.scratch_[tid];
+    const std::size_t k0 = e.neighbors.layer_begin[L];
+    Vec3* const a_new = LayerScratch::at(sc.a_new, k0);
+    Vec3* const w_new = LayerScratch::at(sc.w_new, k0);
 #if defined(__x86_64__) && defined(__GNUC__)
     if (e.settings.isa == Isa::kAvx512) {
       moved |= finish_layer_avx512<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
                                               mat, e.settings.dt, e.settings.gravity, L, next,
-                                              sc.a_new.data(), sc.w_new.data(), prof);
+                                              a_new, w_new, prof);
       return;
     }
 #endif
     moved |= finish_layer_generic<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
                                              mat, e.settings.dt, e.settings.gravity, L, next,
-                                             sc.a_new.data(), sc.w_new.data(), prof);
+                                             a_new, w_new, prof);
   }
 
   // nsteps steps in one parallel region: the first step starts with a prediction pass; each

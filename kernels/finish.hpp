@@ -27,7 +27,7 @@ static_assert(sizeof(Vec3) == 3 * sizeof(double), "Vec3 arrays are read as flat 
 
 // A Vec3 array from element k on as doubles (a plain pointer, so the vectoriser sees a flat
 // array, not a struct member indexed past itself).
-inline double* flat(std::vector<Vec3>& v, std::size_t k) {
+inline double* flat(Vec3Array& v, std::size_t k) {
   return reinterpret_cast<double*>(v.data() + k);
 }
 inline const double* flat(const Vec3* v) {

@@ -98,7 +98,7 @@ class NeighborList {
   std::vector<std::uint8_t> touching;
   std::vector<std::uint32_t> block_begin;  // layers() + 1 offsets into pairs
   std::vector<std::uint32_t> layer_begin;  // layers() + 1 offsets into the particle arrays
-  std::vector<Vec3> ref_pos;               // positions at the last build (m)
+  Vec3Array ref_pos;                       // positions at the last build (m)
   ForceAccumulators acc;
   long rebuilds = 0;
 

@@ -7,6 +7,7 @@
 #include <numeric>
 #include <vector>
 
+#include "aligned.hpp"
 #include "vec3.hpp"
 
 namespace hf {
@@ -63,9 +64,9 @@ struct ParticleArrays {
   // higher derivatives are in `derivs` (Gear keeps all of them; Verlet uses acc and alpha only).
   // A sphere's orientation never enters a force, so the rotation angle itself is not integrated
   // (it would cost a fifth of the rotational Gear traffic for nothing).
-  std::vector<Vec3> pos, vel, omega;
+  Vec3Array pos, vel, omega;
   GearDerivs derivs;
-  std::vector<Vec3> force, torque;                          // N, N m; accumulated each step
+  Vec3Array force, torque;                                  // N, N m; accumulated each step
   std::vector<double> radius, mass, inv_mass, inv_inertia;  // m, kg, 1/kg, 1/(kg m^2)
   std::vector<std::uint32_t> id;
   std::vector<std::uint8_t> material;
@@ -140,7 +141,7 @@ struct ParticleArrays {
   }
 
  private:
-  using Vec3Field = std::vector<Vec3> ParticleArrays::*;
+  using Vec3Field = Vec3Array ParticleArrays::*;
   using DoubleField = std::vector<double> ParticleArrays::*;
   static constexpr Vec3Field kVec3Fields[] = {&ParticleArrays::pos, &ParticleArrays::vel,
                                               &ParticleArrays::omega, &ParticleArrays::force,
@@ -148,7 +149,7 @@ struct ParticleArrays {
   static constexpr DoubleField kDoubleFields[] = {&ParticleArrays::radius, &ParticleArrays::mass,
                                                   &ParticleArrays::inv_mass,
                                                   &ParticleArrays::inv_inertia};
-  std::vector<Vec3> scratch_v_[std::size(kVec3Fields)];
+  Vec3Array scratch_v_[std::size(kVec3Fields)];
   std::vector<double> scratch_d_[std::size(kDoubleFields)];
   std::vector<std::uint32_t> scratch_id_;
   std::vector<std::uint8_t> scratch_mat_;

@@ -77,14 +77,15 @@ double total_energy(const Diagnostics& d) {
   return d.kinetic + d.elastic + d.potential;
 }
 
-bool all_finite(const std::vector<Vec3>& v) {
+template <class A>
+bool all_finite(const std::vector<Vec3, A>& v) {
   for (const Vec3& a : v)
     if (!std::isfinite(a.x) || !std::isfinite(a.y) || !std::isfinite(a.z)) return false;
   return true;
 }
 
-template <class T>
-bool same_bits(const std::vector<T>& a, const std::vector<T>& b) {
+template <class T, class A, class B>
+bool same_bits(const std::vector<T, A>& a, const std::vector<T, B>& b) {
   return a.size() == b.size() &&
          (a.empty() || std::memcmp(a.data(), b.data(), a.size() * sizeof(T)) == 0);
 }
@@ -733,12 +734,9 @@ void wall_kernel_agrees() {
   if (Law::TangentialLaw::kHasFriction) {
     EXPECT_GT(sliding, 50u);
   }
-  auto same = [](const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
-    return a.size() == b.size() && std::memcmp(a.data(), b.data(), a.size() * sizeof(Vec3)) == 0;
-  };
-  EXPECT_TRUE(same(A.force, B.force));
-  EXPECT_TRUE(same(A.torque, B.torque));
-  EXPECT_TRUE(same(WA.zeta, WB.zeta));
+  EXPECT_TRUE(same_bits(A.force, B.force));
+  EXPECT_TRUE(same_bits(A.torque, B.torque));
+  EXPECT_TRUE(same_bits(WA.zeta, WB.zeta));
   EXPECT_TRUE(WA.touching == WB.touching);
   EXPECT_EQ(std::memcmp(DA.data(), DB.data(), DA.size() * sizeof(Sym3)), 0);
   std::size_t blocks = 0;
@@ -775,8 +773,8 @@ TEST(EngineIsa, WallKernelAgreesWithScalarToTheBitImplicitNoDamping) {
 }
 
 // max_k |a_k - b_k| / max_k |b_k|, matching by id.
-double rel_dev(const ParticleArrays& A, const std::vector<Vec3>& a, const ParticleArrays& B,
-               const std::vector<Vec3>& b) {
+double rel_dev(const ParticleArrays& A, const Vec3Array& a, const ParticleArrays& B,
+               const Vec3Array& b) {
   const auto idx = B.index_of_ids();
   double dmax = 0, scale = 0;
   for (std::size_t k = 0; k < A.size(); ++k) {
@@ -1382,6 +1380,30 @@ ParticleArrays random_grains(std::size_t n, std::mt19937_64& g) {
     P.torque[k] = random_vec(g, 1e-6);
   }
   return P;
+}
+
+// The flat state arrays start on a cache line, also when they are large enough for glibc to
+// mmap them (it returns such blocks 16 bytes past a page) and after a re-sort swapped in the
+// scratch arrays: the layer pass's whole blocks of 8 components are then one line each.
+TEST(ParticleArraysLayout, StateArraysStartOnACacheLine) {
+  ParticleArrays P;
+  const std::size_t n = 20000;  // 480 kB per Vec3 array, above glibc's mmap threshold
+  for (std::size_t k = 0; k < n; ++k)
+    P.add(static_cast<std::uint32_t>(k), {0.001 * k, 0, 0}, {}, {}, 0.001, 2500, 0);
+  auto on_line = [](const void* p) { return reinterpret_cast<std::uintptr_t>(p) % 64 == 0; };
+  auto check = [&](const char* when) {
+    EXPECT_TRUE(on_line(P.pos.data())) << when;
+    EXPECT_TRUE(on_line(P.vel.data())) << when;
+    EXPECT_TRUE(on_line(P.omega.data())) << when;
+    EXPECT_TRUE(on_line(P.force.data())) << when;
+    EXPECT_TRUE(on_line(P.derivs.blocks.data())) << when;
+  };
+  check("after adding");
+  std::vector<std::uint32_t> order(n);
+  for (std::size_t k = 0; k < n; ++k) order[k] = static_cast<std::uint32_t>(n - 1 - k);
+  P.permute(order);
+  check("after a re-sort");
+  EXPECT_EQ(P.pos[0].x, 0.001 * (n - 1));
 }
 
 TEST(GearDerivs, ResortCarriesEveryDerivative) {

@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cstdlib>
+#include <type_traits>
 
 #include "io/h5util.hpp"
 
@@ -29,18 +30,22 @@ hid_t h5type<std::uint8_t>() {
   return H5T_NATIVE_UINT8;
 }
 
-void put(hid_t f, const std::string& name, const std::vector<Vec3>& v) {
+template <class A>
+void put(hid_t f, const std::string& name, const std::vector<Vec3, A>& v) {
   h5::write_array(f, name, H5T_NATIVE_DOUBLE, v.data(), v.size(), 3);
 }
 template <class T>
+  requires std::is_arithmetic_v<T>
 void put(hid_t f, const std::string& name, const std::vector<T>& v) {
   h5::write_array(f, name, h5type<T>(), v.data(), v.size(), 1);
 }
-void get(hid_t f, const std::string& name, std::vector<Vec3>& v) {
+template <class A>
+void get(hid_t f, const std::string& name, std::vector<Vec3, A>& v) {
   v.resize(h5::rows_of(f, name, 3));
   h5::read_array(f, name, H5T_NATIVE_DOUBLE, v.data());
 }
 template <class T>
+  requires std::is_arithmetic_v<T>
 void get(hid_t f, const std::string& name, std::vector<T>& v) {
   v.resize(h5::rows_of(f, name, 1));
   h5::read_array(f, name, h5type<T>(), v.data());
