@@ -22,10 +22,10 @@ struct CacheAligned {
   template <class U>
   CacheAligned(const CacheAligned<U, kAlign>&) noexcept {}  // NOLINT: allocator rebinding
   T* allocate(std::size_t n) {
-    return static_cast<T*>(::operator new(n * sizeof(T), std::align_val_t{kAlign}));
+    return static_cast<T*>(::operator new (n * sizeof(T), std::align_val_t{kAlign}));
   }
   void deallocate(T* p, std::size_t n) noexcept {
-    ::operator delete(p, n * sizeof(T), std::align_val_t{kAlign});
+    ::operator delete (p, n * sizeof(T), std::align_val_t{kAlign});
   }
   friend bool operator==(const CacheAligned&, const CacheAligned&) { return true; }
 };

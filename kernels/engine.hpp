@@ -304,8 +304,8 @@ class Engine {
     }
 #endif
     moved |= finish_layer_generic<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
-                                             mat, e.settings.dt, e.settings.gravity, L, next,
-                                             a_new, w_new, prof);
+                                             mat, e.settings.dt, e.settings.gravity, L, next, a_new,
+                                             w_new, prof);
   }
 
   // nsteps steps in one parallel region: the first step starts with a prediction pass; each

@@ -35,7 +35,7 @@ void put(hid_t f, const std::string& name, const std::vector<Vec3, A>& v) {
   h5::write_array(f, name, H5T_NATIVE_DOUBLE, v.data(), v.size(), 3);
 }
 template <class T>
-  requires std::is_arithmetic_v<T>
+requires std::is_arithmetic_v<T>
 void put(hid_t f, const std::string& name, const std::vector<T>& v) {
   h5::write_array(f, name, h5type<T>(), v.data(), v.size(), 1);
 }
@@ -45,7 +45,7 @@ void get(hid_t f, const std::string& name, std::vector<Vec3, A>& v) {
   h5::read_array(f, name, H5T_NATIVE_DOUBLE, v.data());
 }
 template <class T>
-  requires std::is_arithmetic_v<T>
+requires std::is_arithmetic_v<T>
 void get(hid_t f, const std::string& name, std::vector<T>& v) {
   v.resize(h5::rows_of(f, name, 1));
   h5::read_array(f, name, h5type<T>(), v.data());
