@@ -24,9 +24,8 @@ struct CacheAligned {
   T* allocate(std::size_t n) {
     return static_cast<T*>(::operator new (n * sizeof(T), std::align_val_t{kAlign}));
   }
-  void deallocate(T* p, std::size_t n) noexcept {
-    ::operator delete (p, n * sizeof(T), std::align_val_t{kAlign});
-  }
+  // The unsized form: clang declares the sized aligned delete only with -fsized-deallocation.
+  void deallocate(T* p, std::size_t) noexcept { ::operator delete (p, std::align_val_t{kAlign}); }
   friend bool operator==(const CacheAligned&, const CacheAligned&) { return true; }
 };
 
