@@ -357,7 +357,8 @@ void common_counters(benchmark::State& state, const hf::Engine& e, long steps_pe
                              static_cast<double>(state.iterations() * steps_per_iteration),
                          benchmark::Counter::kIsRate);
   state.counters["grains"] = static_cast<double>(e.particles.size());
-  state.counters["pairs"] = static_cast<double>(e.neighbors.pairs.size());
+  state.counters["pairs"] = static_cast<double>(e.neighbors.listed_pairs());     // the Verlet list
+  state.counters["near_pairs"] = static_cast<double>(e.neighbors.pairs.size());  // the kernels'
   state.counters["contacts"] = static_cast<double>(e.neighbors.active_contacts());
   state.counters["wall_contacts"] = static_cast<double>(e.wall_contacts.active());
   state.counters["threads"] = static_cast<double>(state.range(0));
@@ -375,7 +376,7 @@ void time_steps(benchmark::State& state, const hf::Engine& start) {
   for (const long r0 = e.neighbors.rebuilds;
        e.step_count - start.step_count < kWarmupSteps && e.neighbors.rebuilds == r0;)
     e.run(5);
-  const long rebuilds0 = e.neighbors.rebuilds;
+  const long rebuilds0 = e.neighbors.rebuilds, filters0 = e.neighbors.filters;
   for (auto _ : state) {
     hf_bench_inject_delay();
     e.run(kStepsPerIteration);
@@ -384,6 +385,9 @@ void time_steps(benchmark::State& state, const hf::Engine& start) {
   common_counters(state, e, kStepsPerIteration);
   state.counters["rebuilds_per_1000_steps"] =
       1000.0 * static_cast<double>(e.neighbors.rebuilds - rebuilds0) /
+      static_cast<double>(std::max<long>(1, state.iterations() * kStepsPerIteration));
+  state.counters["filters_per_1000_steps"] =
+      1000.0 * static_cast<double>(e.neighbors.filters - filters0) /
       static_cast<double>(std::max<long>(1, state.iterations() * kStepsPerIteration));
 }
 

@@ -245,7 +245,7 @@ class Engine {
   std::vector<LayerScratch> scratch_;
   std::uint8_t grain_material_ = 0;  // every grain's, when GrainsUniform is chosen
   std::size_t grains_selected_ = 0;  // how many grains there were when the step was chosen
-  long planned_for_ = -1;  // the list build (neighbors.rebuilds) the schedule was planned for
+  long planned_for_ = -1;            // the list (neighbors.version) the schedule was planned for
 
   template <class Law, class Mat>
   static void eval_forces(Engine& e, double dt) {
@@ -274,7 +274,7 @@ class Engine {
                 1.0 * (nl.layer_begin[b + 1] - nl.layer_begin[b]) +
                 1.0 * (wall_contacts.layer_begin[b + 1] - wall_contacts.layer_begin[b]);
     schedule_.plan(cost, nthreads);
-    planned_for_ = nl.rebuilds;
+    planned_for_ = nl.version;
     if (moved_.size() < std::size_t(nthreads)) moved_.resize(nthreads);
     std::size_t widest = 1;
     for (int b = 0; b < nl.blocks(); ++b)
@@ -327,6 +327,8 @@ class Engine {
     const Mat mat = e.material_policy<Mat>();
     const bool have_ref = nl.ref_pos.size() == n;
     const double lim2 = 0.25 * nl.skin * nl.skin;
+    const bool have_near = nl.filtered() && nl.filter_pos.size() == n;
+    const double near2 = nl.near_delta() * nl.near_delta();
 #pragma omp parallel if (n >= kParallelMin)
     {
       const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
@@ -337,14 +339,17 @@ class Engine {
       }
       StepProfile::Thread* prof = e.profile.on ? &e.profile.data.threads[tid] : nullptr;
       double t = prof ? StepProfile::now() : 0.0;
-      int over = have_ref ? 0 : 1;
+      // Bit 0: rebuild (a grain moved more than skin/2 since the build); bit 1: filter the near
+      // list again (more than its delta since the last filter; neighbor.hpp).
+      int over = (have_ref ? 0 : 1) | (have_near || !nl.near_list ? 0 : 2);
 #pragma omp for schedule(static) nowait
       for (std::size_t k = 0; k < n; ++k) {
         begin_step<kInt, rot>(P, k, dt);
         if (have_ref) over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
+        if (have_near) over |= norm2(P.pos[k] - nl.filter_pos[k]) > near2 ? 2 : 0;
       }
       e.moved_[tid].v[0] = over;
-      if (tid == 0 && e.schedule_.threads() == nt && e.planned_for_ == nl.rebuilds)
+      if (tid == 0 && e.schedule_.threads() == nt && e.planned_for_ == nl.version)
         e.schedule_.reset_claims(0);  // step 0's
       profile_mark(prof, StepProfile::kPredict, t);
 #pragma omp barrier
@@ -353,8 +358,11 @@ class Engine {
         const int par = static_cast<int>(s & 1);
         int rebuild = 0;
         for (int q = 0; q < nt; ++q) rebuild |= e.moved_[q].v[par];
-        if (rebuild) nl.build(P, e.walls, e.wall_contacts, e.table);
-        if (rebuild || e.schedule_.threads() != nt || e.planned_for_ != nl.rebuilds) {
+        if (rebuild & 1)
+          nl.build(P, e.walls, e.wall_contacts, e.table);
+        else if (rebuild & 2)
+          nl.refilter(P);
+        if (rebuild || e.schedule_.threads() != nt || e.planned_for_ != nl.version) {
 #pragma omp barrier
 #pragma omp single
           e.plan_schedule(nt);
@@ -457,19 +465,20 @@ inline Diagnostics Engine::diagnostics() const {
     d.potential -= P.mass[k] * dot(settings.gravity, P.pos[k]);
     d.max_speed = std::max(d.max_speed, norm(P.vel[k]));
   }
-  for (std::size_t p = 0; p < neighbors.pairs.size(); ++p) {
-    const auto [i, j] = neighbors.pairs[p];
+  // Over the whole Verlet list: the corrected positions seen here are not the predicted ones
+  // the near list was checked against.
+  neighbors.for_each_listed([&](Pair q, Vec3 zeta) {
+    const auto [i, j] = q;
     const double rsum = P.radius[i] + P.radius[j];
     const double xi = rsum - norm(P.pos[j] - P.pos[i]);
-    if (xi <= 0) continue;
+    if (xi <= 0) return;
     ++d.contacts;
     const PairParams& pp = params.get(P.material[i], P.material[j]);
     d.elastic += HertzNormal<false>::energy(pp, xi, std::sqrt(P.radius[i] * P.radius[j] / rsum));
-    if (p < neighbors.zeta.size() && can_grip(pp))
-      d.elastic += 0.5 * pp.k_t * norm2(neighbors.zeta[p]);
+    if (can_grip(pp)) d.elastic += 0.5 * pp.k_t * norm2(zeta);
     d.max_overlap = std::max(d.max_overlap, xi);
     d.max_overlap_rel = std::max(d.max_overlap_rel, xi / std::min(P.radius[i], P.radius[j]));
-  }
+  });
   // Only wall candidates can touch a wall (neighbor.hpp); the margin of a whole skin covers the
   // corrected positions seen here as well as the predicted ones the step uses.
   const WallContacts& W = wall_contacts;

@@ -102,6 +102,70 @@ class NeighborList {
   ForceAccumulators acc;
   long rebuilds = 0;
 
+  // The near list. `pairs` (with sqrt_reff, zeta, touching, block_begin) is what the kernels run
+  // over: the pairs of the Verlet list that were closer than r_i + r_j + 2 delta at the last
+  // filter, delta = kNearFraction x skin, in the Verlet list's order. The list is filtered again
+  // when a grain has moved more than delta since, so every pair left out is apart at every step
+  // until then. A pair apart adds +0 to both sums and keeps no history, so forces, springs and
+  // bits are those of the whole Verlet list, which is only the list to filter from (in a flowing
+  // hopper about 28 % of the listed pairs are apart; docs/performance.md).
+  static constexpr double kNearFraction = 0.1;
+  bool near_list = true;  // false: the kernels run over the whole Verlet list (tests)
+  Vec3Array filter_pos;   // positions at the last filter (m)
+  long filters = 0;
+  long version = 0;  // changes at every build and filter (schedules are planned per version)
+  double near_delta() const { return kNearFraction * skin; }
+  bool filtered() const { return filtered_; }
+  std::size_t listed_pairs() const { return filtered_ ? full_pairs_.size() : pairs.size(); }
+
+  // Filters the Verlet list into the near list at the current positions, carrying the springs of
+  // the pairs that stay. All threads of a region call it (or none is running).
+  void refilter(const ParticleArrays& P) { filter(P); }
+
+  // f(pair, spring) for every pair of the Verlet list in its order; spring is that of the near
+  // list, 0 for a pair left out (apart, so without one).
+  template <class F>
+  void for_each_listed(F&& f) const {
+    if (!filtered_) {
+      for (std::size_t p = 0; p < pairs.size(); ++p)
+        f(pairs[p], p < zeta.size() ? zeta[p] : Vec3{});
+      return;
+    }
+    std::size_t c = 0;
+    for (const Pair& q : full_pairs_) {
+      const bool live = c < pairs.size() && pairs[c].i == q.i && pairs[c].j == q.j;
+      f(q, live ? zeta[c] : Vec3{});
+      c += live;
+    }
+  }
+
+  // The whole Verlet list with every pair's history (a pair left out: apart, no spring), as a
+  // checkpoint stores it; restoring puts it back as the kernels' list (derive_constants).
+  struct Listed {
+    std::vector<Pair> pairs;
+    std::vector<Vec3> zeta;
+    std::vector<std::uint8_t> touching;
+    std::vector<std::uint32_t> block_begin;
+  };
+  Listed listed() const {
+    Listed L;
+    L.block_begin = filtered_ ? full_block_begin_ : block_begin;
+    const std::size_t n = listed_pairs();
+    L.pairs.reserve(n);
+    L.zeta.reserve(n);
+    L.touching.reserve(n);
+    std::size_t c = 0;
+    for (std::size_t p = 0; p < n; ++p) {
+      const Pair q = filtered_ ? full_pairs_[p] : pairs[p];
+      const bool live = c < pairs.size() && pairs[c].i == q.i && pairs[c].j == q.j;
+      L.pairs.push_back(q);
+      L.zeta.push_back(live ? zeta[c] : Vec3{});
+      L.touching.push_back(live ? touching[c] : std::uint8_t{kApart});
+      c += live;
+    }
+    return L;
+  }
+
   // The next needs_rebuild() answers true (after grains were moved or added by hand).
   void invalidate() { ref_pos.clear(); }
 
@@ -165,6 +229,8 @@ class NeighborList {
   // Recomputes the list's per-pair constants from the radii (after a checkpoint restored the
   // list), by the same expression as the build, so they are bit-identical.
   void derive_constants(const ParticleArrays& P) {
+    filtered_ = false;  // a checkpoint restores the whole Verlet list; the first step filters it
+    filter_pos.clear();
     sqrt_reff.resize(pairs.size());
     for (std::size_t p = 0; p < pairs.size(); ++p) sqrt_reff[p] = pair_sqrt_reff(P, pairs[p]);
     acc.resize(P.size());
@@ -256,7 +322,12 @@ class NeighborList {
     }
     load_histories(P, W, T);
 #pragma omp single
-    built_ = true;
+    {
+      built_ = true;
+      filtered_ = false;
+      ++version;
+    }
+    filter(P);
   }
 
   // The same expression everywhere, so a constant derived again is the same double.
@@ -266,6 +337,85 @@ class NeighborList {
   }
 
  private:
+  // The near list from the Verlet list (see near_list above); the pairs that stay keep their
+  // springs. All threads of a region call it. Block by block: the current near list is a
+  // subsequence of the Verlet list with the same blocks, so each block's springs are carried by
+  // walking the two alongside; one pass counts the pairs kept, a second writes them.
+  void filter(const ParticleArrays& P) {
+    const int nb = std::max(0, static_cast<int>(block_begin.size()) - 1);
+#pragma omp single
+    {
+      if (near_list) {
+        ++filters;
+        ++version;
+        if (!filtered_) {
+          full_pairs_.assign(pairs.begin(), pairs.end());
+          full_sqrt_reff_.assign(sqrt_reff.begin(), sqrt_reff.end());
+          full_block_begin_.assign(block_begin.begin(), block_begin.end());
+        }
+        keep_.resize(full_pairs_.size());
+        next_block_begin_.resize(nb + 1);
+      }
+      filter_pos.resize(P.size());
+    }
+#pragma omp for schedule(static) nowait
+    for (std::size_t k = 0; k < P.size(); ++k) filter_pos[k] = P.pos[k];
+    if (!near_list) {
+#pragma omp barrier
+      return;
+    }
+    // Left out only when d^2 >= (r_i + r_j + 2 delta)^2 (1 + 1e-9): the factor covers the
+    // rounding of this test and of the kernels' (relative 1e-15 at most, here 5e-10).
+    const double reach = 2.0 * near_delta();
+#pragma omp for schedule(dynamic, 8)
+    for (int b = 0; b < nb; ++b) {
+      std::uint32_t kept = 0;
+      for (std::uint32_t p = full_block_begin_[b]; p < full_block_begin_[b + 1]; ++p) {
+        const Pair q = full_pairs_[p];
+        const double lim = P.radius[q.i] + P.radius[q.j] + reach;
+        keep_[p] = norm2(P.pos[q.j] - P.pos[q.i]) < lim * lim * (1.0 + 1e-9);
+        kept += keep_[p];
+      }
+      next_block_begin_[b + 1] = kept;
+    }
+#pragma omp single
+    {
+      next_block_begin_[0] = 0;
+      for (int b = 0; b < nb; ++b) next_block_begin_[b + 1] += next_block_begin_[b];
+      const std::size_t m = next_block_begin_[nb];
+      next_pairs_.resize(m);
+      next_sqrt_reff_.resize(m);
+      next_zeta_.resize(m);
+      next_touching_.resize(m);
+    }
+#pragma omp for schedule(dynamic, 8)
+    for (int b = 0; b < nb; ++b) {
+      std::uint32_t c = block_begin[b], out = next_block_begin_[b];
+      const std::uint32_t c_end = block_begin[b + 1];
+      for (std::uint32_t p = full_block_begin_[b]; p < full_block_begin_[b + 1]; ++p) {
+        const Pair q = full_pairs_[p];
+        const bool live = c < c_end && pairs[c].i == q.i && pairs[c].j == q.j;
+        if (keep_[p]) {
+          next_pairs_[out] = q;
+          next_sqrt_reff_[out] = full_sqrt_reff_[p];
+          next_zeta_[out] = live ? zeta[c] : Vec3{};
+          next_touching_[out] = live ? touching[c] : std::uint8_t{kApart};
+          ++out;
+        }
+        c += live;
+      }
+    }
+#pragma omp single
+    {
+      pairs.swap(next_pairs_);
+      sqrt_reff.swap(next_sqrt_reff_);
+      zeta.swap(next_zeta_);
+      touching.swap(next_touching_);
+      block_begin.swap(next_block_begin_);
+      filtered_ = true;
+    }
+  }
+
   struct WallCandidate {
     std::uint32_t grain;
     std::uint16_t wall;
@@ -455,6 +605,14 @@ class NeighborList {
   double lo_[3] = {0, 0, 0};
   double cutoff_ = 0, width_ = 1, cell_ = 1;
   bool built_ = false;
+  // The Verlet list while the kernels run over the near list, and the next near list's arrays
+  // (kept, so a filter allocates only while the list grows).
+  bool filtered_ = false;
+  std::vector<Pair> full_pairs_, next_pairs_;
+  std::vector<double> full_sqrt_reff_, next_sqrt_reff_;
+  std::vector<std::uint32_t> full_block_begin_, next_block_begin_;
+  std::vector<Vec3> next_zeta_;
+  std::vector<std::uint8_t> next_touching_, keep_;
   int axis_ = 2, ua_ = 0, va_ = 1, nlayers_ = 1, nu_ = 1, nv_ = 1, nuv_ = 0;
   int morton_nu_ = 0, morton_nv_ = 0;  // the shape the Morton tables were made for
 };

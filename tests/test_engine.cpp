@@ -448,6 +448,61 @@ TEST(EngineThreads, OneAndTwoThreadsAgreeToTheBit) {
   EXPECT_EQ(a.neighbors.rebuilds, b.neighbors.rebuilds);
 }
 
+// The near list (neighbor.hpp): the kernels over the pairs within r_i + r_j + 2 delta of the last
+// filter give the bits of the kernels over the whole Verlet list, through filters and re-sorts;
+// the histories of the two lists (the near one expanded, as a checkpoint stores it) agree too.
+void expect_near_list_agrees(Engine& a, Engine& b, long steps, long min_filters) {
+  a.neighbors.near_list = true;
+  b.neighbors.near_list = false;
+  {
+    OmpThreads two(2);
+    a.init();
+    const std::size_t listed = a.neighbors.listed_pairs(), near = a.neighbors.pairs.size();
+    std::printf("[ measured ] near list: %zu of %zu listed pairs after the first build\n", near,
+                listed);
+    EXPECT_LT(near, listed) << "the near list must leave pairs out";
+    a.run(steps);
+  }
+  {
+    OmpThreads one(1);
+    b.init();
+    b.run(steps);
+  }
+  std::printf("[ measured ] near list: %ld filters, %ld rebuilds in %ld steps, %zu contacts\n",
+              a.neighbors.filters, a.neighbors.rebuilds, steps, a.neighbors.active_contacts());
+  EXPECT_GE(a.neighbors.filters - a.neighbors.rebuilds, min_filters) << "filters between builds";
+  EXPECT_GE(a.neighbors.rebuilds, 2);
+  EXPECT_EQ(b.neighbors.filters, 0);
+  EXPECT_EQ(a.neighbors.rebuilds, b.neighbors.rebuilds);
+  EXPECT_GT(a.neighbors.active_contacts(), 300u);
+  EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
+  EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
+  EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
+  EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
+  EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
+  for (int d = 0; d < kDerivs; ++d)
+    EXPECT_TRUE(same_bits(a.particles.derivs.column(static_cast<Deriv>(d), a.particles.size()),
+                          b.particles.derivs.column(static_cast<Deriv>(d), b.particles.size())))
+        << "derivative " << d;
+  const NeighborList::Listed la = a.neighbors.listed(), lb = b.neighbors.listed();
+  EXPECT_TRUE(same_bits(la.zeta, lb.zeta));
+  EXPECT_TRUE(same_bits(la.touching, lb.touching));
+  EXPECT_TRUE(same_bits(la.block_begin, lb.block_begin));
+  EXPECT_TRUE(same_bits(a.wall_contacts.zeta, b.wall_contacts.zeta));
+  const Diagnostics da = a.diagnostics(), db = b.diagnostics();
+  EXPECT_EQ(da.contacts, db.contacts);
+  EXPECT_EQ(da.elastic, db.elastic);
+}
+
+TEST(NearList, LatticeBedSameBitsAsTheWholeList) {
+  Engine a, b;
+  for (Engine* e : {&a, &b}) {
+    build_lattice_bed(*e, 779, 1.0, 100.0);
+    e->settings.skin = 0.1 * kR;  // delta = 0.01 R: a filter every few tens of steps
+  }
+  expect_near_list_agrees(a, b, 1000, 5);
+}
+
 TEST(EngineThreads, ImplicitDampingOneAndTwoThreadsAgreeToTheBit) {
   // The implicit-damping step (damping blocks summed per block like the forces, then a 3x3 solve
   // per grain) at 10x the paper's step on the same moving bed.
@@ -513,6 +568,16 @@ Engine hopper_engine(Integrator integ) {
     e.particles.add(static_cast<std::uint32_t>(k), pos[k], random_vec(g, 0.5), random_vec(g, 100.0),
                     rad[k], kRho, 0);
   return e;
+}
+
+TEST(NearList, HopperImplicitDampingSameBitsAsTheWholeList) {
+  Engine a = hopper_engine(Integrator::kImplicitDamping),
+         b = hopper_engine(Integrator::kImplicitDamping);
+  for (Engine* e : {&a, &b}) {
+    e->settings.dt = 1e-5;
+    e->settings.skin = 0.2 * kR;
+  }
+  expect_near_list_agrees(a, b, 400, 3);
 }
 
 // The AVX-512 pair kernel and finish passes against the portable ones (kernels/pair_avx512.hpp,
@@ -1200,7 +1265,7 @@ TEST(EngineContactTable, EntriesFollowContactsStartingAndEnding) {
     e.particles.add(up_id, upper, {0.5 * sx * vx, 0, -vz}, {}, kR, kRho, 0);
     e.particles.add(2, {0, 2 * kR + 0.3 * e.settings.skin, -0.3 * kR}, {}, {}, kR, kRho, 0);
     e.init();
-    ASSERT_EQ(e.neighbors.pairs.size(), 2u) << "pairs (0, 1) and (lower, 2) inside the cutoff";
+    ASSERT_EQ(e.neighbors.listed_pairs(), 2u) << "pairs (0, 1) and (lower, 2) inside the cutoff";
     EXPECT_EQ(e.table.size(), 0u);
     long steps = 0;
     while (e.neighbors.active_contacts() == 0 && steps < 1000) e.step(), ++steps;

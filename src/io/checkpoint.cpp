@@ -105,10 +105,12 @@ void write_checkpoint(const std::string& path, const Engine& e, const HopperCont
     HF_DERIV_FIELDS(X)
 #undef X
     const NeighborList& nl = e.neighbors;
-    h5::write_array(f, "neighbors_pairs", H5T_NATIVE_UINT32, nl.pairs.data(), nl.pairs.size(), 2);
-    put(f, "neighbors_zeta", nl.zeta);
-    put(f, "neighbors_touching", nl.touching);
-    put(f, "neighbors_block_begin", nl.block_begin);
+    // The whole Verlet list, not the near list the kernels run over (neighbor.hpp).
+    const NeighborList::Listed L = nl.listed();
+    h5::write_array(f, "neighbors_pairs", H5T_NATIVE_UINT32, L.pairs.data(), L.pairs.size(), 2);
+    put(f, "neighbors_zeta", L.zeta);
+    put(f, "neighbors_touching", L.touching);
+    put(f, "neighbors_block_begin", L.block_begin);
     put(f, "neighbors_layer_begin", nl.layer_begin);
     put(f, "neighbors_ref_pos", nl.ref_pos);
     h5::write_attr_int(f, "wall_count", e.walls.count());
