@@ -385,8 +385,8 @@ TEST(EngineIntegratorOrder, VerletIsSecondOrder) {
 // up to 0.6 mm) in a box with room above, full paper law (friction, damping), random velocities
 // and spins. 1000 steps on 1 thread and on 2 threads from the same start must agree to the bit.
 
-// Two engines' grains, springs and wall springs are the same to the bit.
-void expect_same_state(const Engine& a, const Engine& b) {
+// Two engines' grains (state, derivatives, forces) are the same to the bit.
+void expect_same_grains(const Engine& a, const Engine& b) {
   EXPECT_TRUE(same_bits(a.particles.id, b.particles.id));
   EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
   EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
@@ -397,6 +397,11 @@ void expect_same_state(const Engine& a, const Engine& b) {
   EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
   EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
   EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
+}
+
+// Two engines' grains, springs and wall springs are the same to the bit.
+void expect_same_state(const Engine& a, const Engine& b) {
+  expect_same_grains(a, b);
   EXPECT_TRUE(same_bits(a.neighbors.zeta, b.neighbors.zeta));
   EXPECT_TRUE(same_bits(a.wall_contacts.zeta, b.wall_contacts.zeta));
 }
@@ -475,15 +480,7 @@ void expect_near_list_agrees(Engine& a, Engine& b, long steps, long min_filters)
   EXPECT_EQ(b.neighbors.filters, 0);
   EXPECT_EQ(a.neighbors.rebuilds, b.neighbors.rebuilds);
   EXPECT_GT(a.neighbors.active_contacts(), 300u);
-  EXPECT_TRUE(same_bits(a.particles.pos, b.particles.pos));
-  EXPECT_TRUE(same_bits(a.particles.vel, b.particles.vel));
-  EXPECT_TRUE(same_bits(a.particles.omega, b.particles.omega));
-  EXPECT_TRUE(same_bits(a.particles.force, b.particles.force));
-  EXPECT_TRUE(same_bits(a.particles.torque, b.particles.torque));
-  for (int d = 0; d < kDerivs; ++d)
-    EXPECT_TRUE(same_bits(a.particles.derivs.column(static_cast<Deriv>(d), a.particles.size()),
-                          b.particles.derivs.column(static_cast<Deriv>(d), b.particles.size())))
-        << "derivative " << d;
+  expect_same_grains(a, b);
   const NeighborList::Listed la = a.neighbors.listed(), lb = b.neighbors.listed();
   EXPECT_TRUE(same_bits(la.zeta, lb.zeta));
   EXPECT_TRUE(same_bits(la.touching, lb.touching));
