@@ -467,7 +467,7 @@ inline Diagnostics Engine::diagnostics() const {
   }
   // Over the whole Verlet list: the corrected positions seen here are not the predicted ones
   // the near list was checked against.
-  neighbors.for_each_listed([&](Pair q, Vec3 zeta) {
+  neighbors.for_each_listed([&](Pair q, Vec3 zeta, std::uint8_t) {
     const auto [i, j] = q;
     const double rsum = P.radius[i] + P.radius[j];
     const double xi = rsum - norm(P.pos[j] - P.pos[i]);

@@ -122,25 +122,22 @@ class NeighborList {
   // the pairs that stay. All threads of a region call it (or none is running).
   void refilter(const ParticleArrays& P) { filter(P); }
 
-  // f(pair, spring) for every pair of the Verlet list in its order; spring is that of the near
-  // list, 0 for a pair left out (apart, so without one).
+  // f(pair, spring, state) for every pair of the Verlet list in its order; spring and state are
+  // those of the near list, none for a pair left out (apart, so without a history).
   template <class F>
   void for_each_listed(F&& f) const {
-    if (!filtered_) {
-      for (std::size_t p = 0; p < pairs.size(); ++p)
-        f(pairs[p], p < zeta.size() ? zeta[p] : Vec3{});
-      return;
-    }
+    const std::vector<Pair>& all = filtered_ ? full_pairs_ : pairs;
     std::size_t c = 0;
-    for (const Pair& q : full_pairs_) {
-      const bool live = c < pairs.size() && pairs[c].i == q.i && pairs[c].j == q.j;
-      f(q, live ? zeta[c] : Vec3{});
-      c += live;
+    for (const Pair& q : all) {
+      const bool match = c < pairs.size() && pairs[c].i == q.i && pairs[c].j == q.j;
+      const bool live = match && c < zeta.size() && c < touching.size();
+      f(q, live ? zeta[c] : Vec3{}, live ? touching[c] : std::uint8_t{kApart});
+      c += match;
     }
   }
 
-  // The whole Verlet list with every pair's history (a pair left out: apart, no spring), as a
-  // checkpoint stores it; restoring puts it back as the kernels' list (derive_constants).
+  // The whole Verlet list with every pair's history, as a checkpoint stores it; restoring puts
+  // it back as the kernels' list (derive_constants).
   struct Listed {
     std::vector<Pair> pairs;
     std::vector<Vec3> zeta;
@@ -150,19 +147,11 @@ class NeighborList {
   Listed listed() const {
     Listed L;
     L.block_begin = filtered_ ? full_block_begin_ : block_begin;
-    const std::size_t n = listed_pairs();
-    L.pairs.reserve(n);
-    L.zeta.reserve(n);
-    L.touching.reserve(n);
-    std::size_t c = 0;
-    for (std::size_t p = 0; p < n; ++p) {
-      const Pair q = filtered_ ? full_pairs_[p] : pairs[p];
-      const bool live = c < pairs.size() && pairs[c].i == q.i && pairs[c].j == q.j;
+    for_each_listed([&](Pair q, Vec3 z, std::uint8_t t) {
       L.pairs.push_back(q);
-      L.zeta.push_back(live ? zeta[c] : Vec3{});
-      L.touching.push_back(live ? touching[c] : std::uint8_t{kApart});
-      c += live;
-    }
+      L.zeta.push_back(z);
+      L.touching.push_back(t);
+    });
     return L;
   }
 
