@@ -125,6 +125,29 @@ check(0.72 <= v["REGRESSION"] <= 0.88,
       f"min_detectable(sd 7.1 %, n 10) = {100 * md:.1f} %: caught in {100 * v['REGRESSION']:.1f} % "
       "of runs (~80 %)")
 
+# The end-to-end test's excuse for a slowdown perf-ab did not flag (test_perfab_e2e.py): only
+# where perf-ab's stated resolution is coarser than the injected slowdown and its estimate still
+# shows the delay; a quiet run, or a verdict "same" or "faster", is never excused.
+sys.path.insert(0, HERE)
+from test_perfab_e2e import excused_miss  # noqa: E402
+
+rng = np.random.default_rng(20)
+b, h = synth(rng, 8, 0.33, 0.05, 0.30)  # one heavily slowed vCPU: sd of the log-ratio ~40 %
+noisy = ps.compare(b, h)
+quiet = ps.compare(*synth(np.random.default_rng(21), 8, 0.33, 0.05, 0.03))
+check(ps.min_detectable(noisy["sd_log"], 8) > 0.33 > ps.min_detectable(quiet["sd_log"], 8),
+      f"resolution coarser than 33 % at sd {100 * noisy['sd_log']:.0f} %, finer at "
+      f"{100 * quiet['sd_log']:.0f} %")
+for verdict, ratio, r, want in [("unconfirmed", 0.70, noisy, True),
+                                ("inconclusive", 0.70, noisy, True),
+                                ("unconfirmed", 0.70, quiet, False),  # noise no excuse
+                                ("same", 0.70, noisy, False),
+                                ("faster", 1.10, noisy, False),
+                                ("unconfirmed", 0.97, noisy, False)]:  # the delay not seen
+    got = bool(excused_miss(dict(r, verdict=verdict, ratio=ratio), 0.33, 0.05))
+    check(got == want, f"a missed 33 % slowdown, verdict {verdict}, HEAD/BASE {ratio}, sd "
+          f"{100 * r['sd_log']:.0f} %: excused {got} ({want})")
+
 # The command line: usage errors exit 2 before anything is built or run.
 perf_ab = os.path.join(REPO, "scripts", "perf-ab")
 for args in [[], ["-n", "1", "HEAD"], ["--threshold", "1.5", "HEAD"], ["--threads", "x", "HEAD"],
