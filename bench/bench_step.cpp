@@ -406,15 +406,13 @@ void BM_PairForces(benchmark::State& state) {
   hf::NeighborList& nl = e.neighbors;
   const hf::UniformMaterial mat{e.params.get(0, 0)};
   const bool avx512 = e.settings.isa == hf::Isa::kAvx512;
-  // The write-back the step takes at this thread count (Engine::run_impl: runs on 2 or more).
-  const bool runs = state.range(0) > 1;
   for (auto _ : state) {
     hf_bench_inject_delay();
 #pragma omp parallel for schedule(dynamic, 1)
     for (int b = 0; b < nl.blocks(); ++b) {
 #if defined(__x86_64__) && defined(__GNUC__)
       if (avx512) {
-        hf::pair_block_avx512<hf::PaperLaw>(P, nl, mat, kDtPaper, b, runs);
+        hf::pair_block_avx512<hf::PaperLaw>(P, nl, mat, kDtPaper, b);
         continue;
       }
 #endif

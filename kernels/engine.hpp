@@ -56,9 +56,9 @@ void pair_block_generic(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
 #if defined(__x86_64__) && defined(__GNUC__)
 template <class Law, class Mat, bool kJac = false>
 HF_TARGET_AVX512 void pair_block_avx512(ParticleArrays& P, NeighborList& nl, const Mat& mat,
-                                        double dt, int b, bool runs = false) {
+                                        double dt, int b) {
   if constexpr (std::is_same_v<Mat, UniformMaterial> || std::is_same_v<Mat, GrainsUniform>)
-    avx512::pair_block<Law, kJac>(P, nl, grain_policy(mat), dt, b, runs);
+    avx512::pair_block<Law, kJac>(P, nl, grain_policy(mat), dt, b);
   else if constexpr (kJac)
     pair_block_jacobian<Law>(P, nl, mat, dt, b);
   else
@@ -378,7 +378,7 @@ class Engine {
           constexpr bool kJac = kInt == Integrator::kImplicitDamping;
 #if defined(__x86_64__) && defined(__GNUC__)
           if (e.settings.isa == Isa::kAvx512)
-            pair_block_avx512<Law, Mat, kJac>(P, nl, mat, dt, b, nt > 1);
+            pair_block_avx512<Law, Mat, kJac>(P, nl, mat, dt, b);
           else
 #endif
               if constexpr (kJac)

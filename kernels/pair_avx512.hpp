@@ -288,22 +288,6 @@ HF_TARGET_AVX512 HF_INLINE void transpose8x8(const __m512d* a, __m512d* out) {
   }
 }
 
-// The running sums of one lower grain i in registers over its run of pairs (the write-back
-// used on 2 or more threads, see pair_block): force and torque (256-bit), and the damping block
-// (512-bit, implicit damping only).
-struct RunSums {
-  std::uint32_t i = ~0u;
-  __m256d f, t;
-  __m512d d;
-};
-template <bool kJac = false>
-HF_TARGET_AVX512 HF_INLINE void flush(RunSums& run, Vec3a* acc_f, Vec3a* acc_t, Sym3* acc_d) {
-  if (run.i == ~0u) return;
-  _mm256_store_pd(&acc_f[run.i].x, run.f);
-  _mm256_store_pd(&acc_t[run.i].x, run.t);
-  if constexpr (kJac) _mm512_store_pd(&acc_d[run.i].xx, run.d);
-}
-
 // a & b and a & ~b, lane by lane.
 template <int G>
 HF_TARGET_AVX512 HF_INLINE Mk<G> mand(const Mk<G>& a, const Mk<G>& b) {
@@ -424,11 +408,10 @@ HF_TARGET_AVX512 HF_INLINE void frictionless_states(const Mk<G>& on, std::uint8_
   }
 }
 
-// One chunk of 8 G consecutive pairs starting at p0. kRuns: the write-back keeps the lower
-// grain's sums in `run` (see pair_block).
-template <bool kDamped, bool kFriction, bool kJac, int G, bool kRuns>
+// One chunk of 8 G consecutive pairs starting at p0.
+template <bool kDamped, bool kFriction, bool kJac, int G>
 HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
-                                      std::uint32_t p0, std::uint32_t split, RunSums& run) {
+                                      std::uint32_t p0, std::uint32_t split) {
   constexpr int kN = 8 * G;
   const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
@@ -550,43 +533,11 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   rows(maskz(on, Fx), maskz(on, Fy), maskz(on, Fz), Fr);
 
   // The sums in pair order, as pair_one() adds them (the same additions in the same order, so
-  // pair_one()'s bits), by one of the two write-backs pair_block chooses between.
+  // pair_one()'s bits).
   Vec3a* acc_f = nl.acc.force.data();
   Vec3a* acc_t = nl.acc.torque.data();
   Sym3* acc_d = nl.acc.damping.data();
   const std::size_t n = P.size();
-  if constexpr (kRuns) {
-    // i's sums in registers over its run of pairs, j's in memory, only the lanes in contact (the
-    // same additions in the same order).
-    std::uint32_t live = 0;
-    for (int g = 0; g < G; ++g) live |= static_cast<std::uint32_t>(on.m[g]) << (8 * g);
-    for (; live != 0; live &= live - 1) {
-      const int l = __builtin_ctz(live);
-      if (pp[l].i != run.i) {
-        flush<kJac>(run, acc_f, acc_t, acc_d);
-        run.i = pp[l].i;
-        run.f = _mm256_load_pd(&acc_f[run.i].x);
-        run.t = _mm256_load_pd(&acc_t[run.i].x);
-        if constexpr (kJac) run.d = _mm512_load_pd(&acc_d[run.i].xx);
-      }
-      const std::uint32_t j = pp[l].j;
-      const std::size_t js = j + (j >= split ? n : 0);
-      double* fj = &acc_f[js].x;
-      _mm256_store_pd(fj, _mm256_add_pd(_mm256_load_pd(fj), Fr[l]));
-      run.f = _mm256_sub_pd(run.f, Fr[l]);
-      if constexpr (kFriction) {
-        run.t = _mm256_sub_pd(run.t, Tir[l]);
-        double* tj = &acc_t[js].x;
-        _mm256_store_pd(tj, _mm256_sub_pd(_mm256_load_pd(tj), Tjr[l]));
-      }
-      if constexpr (kJac && kDamped) {
-        run.d = _mm512_add_pd(run.d, Dir[l]);
-        double* dj = &acc_d[js].xx;
-        _mm512_store_pd(dj, _mm512_add_pd(_mm512_load_pd(dj), Djr[l]));
-      }
-    }
-    return;
-  }
   // Branch-free: each lane's force and torques into both grains' padded Vec3a sums in memory,
   // one 256-bit read-modify-write each. Every lane, in contact or not: the others hold +0, and
   // adding or subtracting +0 changes no sum (a sum that starts at +0 is never -0). No branch on
@@ -614,31 +565,26 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
 }
 
 // Pairs p0 .. p1 of a block in chunks of 16, then one of 8; returns where the remainder starts.
-template <bool kDamped, bool kFriction, bool kJac, bool kRuns>
+template <bool kDamped, bool kFriction, bool kJac>
 HF_TARGET_AVX512 HF_INLINE std::uint32_t chunks(ParticleArrays& P, NeighborList& nl,
                                                 const PairConsts& k, std::uint32_t p0,
                                                 std::uint32_t p1, std::uint32_t split) {
-  RunSums run;
-  for (; p0 + 16 <= p1; p0 += 16)
-    chunk<kDamped, kFriction, kJac, 2, kRuns>(P, nl, k, p0, split, run);
+  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, kJac, 2>(P, nl, k, p0, split);
   if (p0 + 8 <= p1) {
-    chunk<kDamped, kFriction, kJac, 1, kRuns>(P, nl, k, p0, split, run);
+    chunk<kDamped, kFriction, kJac, 1>(P, nl, k, p0, split);
     p0 += 8;
   }
-  if constexpr (kRuns)
-    flush<kJac>(run, nl.acc.force.data(), nl.acc.torque.data(), nl.acc.damping.data());
   return p0;
 }
 
 // Block b: chunks of 16 pairs, then one of 8, in vector registers, the remainder pair by pair.
-// runs: the write-back keeps each lower grain's sums in registers over its run of pairs, with a
-// branch at each change of grain; else every lane is added in memory without a branch. The same
-// bits either way. The branch-free one is 8-9 % faster on one thread (a mispredicted branch about
-// once in four pairs) but was 1-3 % slower on two on this machine, so the engine takes it only on
-// one thread (docs/performance.md, "Where the time goes").
+// The write-back adds every lane into both grains' sums in memory, without a branch. Keeping the
+// lower grain's sums in registers over its run of pairs (a branch at each change of grain,
+// mispredicted about once in four pairs) was 8-9 % slower on one thread; on two it was 1-3 %
+// faster until the near list, and 2 % slower since (docs/performance.md, "Where the time goes").
 template <class Law, bool kJac = false>
 HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const UniformMaterial& mat,
-                                 double dt, int b, bool runs = false) {
+                                 double dt, int b) {
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
   const PairConsts k{mat.p.E_eff, mat.p.A,    mat.p.k_t, mat.p.gamma_t,
@@ -646,8 +592,7 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
-  p0 = runs ? chunks<kDamped, kFriction, kJac, true>(P, nl, k, p0, p1, split)
-            : chunks<kDamped, kFriction, kJac, false>(P, nl, k, p0, p1, split);
+  p0 = chunks<kDamped, kFriction, kJac>(P, nl, k, p0, p1, split);
   for (; p0 < p1; ++p0) pair_one<Law, UniformMaterial, kJac>(P, nl, mat, dt, p0, split);
 }
 
