@@ -383,12 +383,12 @@ void time_steps(benchmark::State& state, const hf::Engine& start) {
   }
   benchmark::DoNotOptimize(e.particles.pos.data());
   common_counters(state, e, kStepsPerIteration);
-  state.counters["rebuilds_per_1000_steps"] =
-      1000.0 * static_cast<double>(e.neighbors.rebuilds - rebuilds0) /
-      static_cast<double>(std::max<long>(1, state.iterations() * kStepsPerIteration));
-  state.counters["filters_per_1000_steps"] =
-      1000.0 * static_cast<double>(e.neighbors.filters - filters0) /
-      static_cast<double>(std::max<long>(1, state.iterations() * kStepsPerIteration));
+  const auto per_1000_steps = [&](long count) {
+    return 1000.0 * static_cast<double>(count) /
+           static_cast<double>(std::max<long>(1, state.iterations() * kStepsPerIteration));
+  };
+  state.counters["rebuilds_per_1000_steps"] = per_1000_steps(e.neighbors.rebuilds - rebuilds0);
+  state.counters["filters_per_1000_steps"] = per_1000_steps(e.neighbors.filters - filters0);
 }
 
 void BM_FlowingStep(benchmark::State& state) {

@@ -326,9 +326,9 @@ class Engine {
       }
     const Mat mat = e.material_policy<Mat>();
     const bool have_ref = nl.ref_pos.size() == n;
-    const double lim2 = 0.25 * nl.skin * nl.skin;
+    const double lim2 = nl.rebuild_lim2();
     const bool have_near = nl.filtered() && nl.filter_pos.size() == n;
-    const double near2 = nl.near_delta() * nl.near_delta();
+    const double near2 = nl.refilter_lim2();
 #pragma omp parallel if (n >= kParallelMin)
     {
       const int tid = omp_get_thread_num(), nt = omp_get_num_threads();
@@ -339,14 +339,14 @@ class Engine {
       }
       StepProfile::Thread* prof = e.profile.on ? &e.profile.data.threads[tid] : nullptr;
       double t = prof ? StepProfile::now() : 0.0;
-      // Bit 0: rebuild (a grain moved more than skin/2 since the build); bit 1: filter the near
-      // list again (more than its delta since the last filter; neighbor.hpp).
-      int over = (have_ref ? 0 : 1) | (have_near || !nl.near_list ? 0 : 2);
+      // The skin check's bits (NeighborList::kRebuild, kRefilter).
+      int over = (have_ref ? 0 : NeighborList::kRebuild) |
+                 (have_near || !nl.near_list ? 0 : NeighborList::kRefilter);
 #pragma omp for schedule(static) nowait
       for (std::size_t k = 0; k < n; ++k) {
         begin_step<kInt, rot>(P, k, dt);
-        if (have_ref) over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
-        if (have_near) over |= norm2(P.pos[k] - nl.filter_pos[k]) > near2 ? 2 : 0;
+        if (have_ref) over |= nl.moved_past_skin(k, P.pos[k], lim2);
+        if (have_near) over |= nl.moved_past_near(k, P.pos[k], near2);
       }
       e.moved_[tid].v[0] = over;
       if (tid == 0 && e.schedule_.threads() == nt && e.planned_for_ == nl.version)
@@ -358,9 +358,9 @@ class Engine {
         const int par = static_cast<int>(s & 1);
         int rebuild = 0;
         for (int q = 0; q < nt; ++q) rebuild |= e.moved_[q].v[par];
-        if (rebuild & 1)
+        if (rebuild & NeighborList::kRebuild)
           nl.build(P, e.walls, e.wall_contacts, e.table);
-        else if (rebuild & 2)
+        else if (rebuild & NeighborList::kRefilter)
           nl.refilter(P);
         if (rebuild || e.schedule_.threads() != nt || e.planned_for_ != nl.version) {
 #pragma omp barrier

@@ -205,17 +205,16 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
   else
     integrate_flat<kInt, kRot, false>(arr, dt);
   // (C) the skin check of the next step.
-  // Bit 0: a rebuild; bit 1: the near list's filter (neighbor.hpp).
+  // NeighborList::kRebuild and kRefilter bits.
   int over = 0;
   if (next) {
-    const double lim2 = 0.25 * nl.skin * nl.skin;
+    const double lim2 = nl.rebuild_lim2();
     if (nl.filtered()) {
-      const double near2 = nl.near_delta() * nl.near_delta();
+      const double near2 = nl.refilter_lim2();
       for (std::size_t k = k0; k < k1; ++k)
-        over |= (norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0) |
-                (norm2(P.pos[k] - nl.filter_pos[k]) > near2 ? 2 : 0);
+        over |= nl.moved_past_skin(k, P.pos[k], lim2) | nl.moved_past_near(k, P.pos[k], near2);
     } else {
-      for (std::size_t k = k0; k < k1; ++k) over |= norm2(P.pos[k] - nl.ref_pos[k]) > lim2 ? 1 : 0;
+      for (std::size_t k = k0; k < k1; ++k) over |= nl.moved_past_skin(k, P.pos[k], lim2);
     }
   }
   profile_mark(prof, StepProfile::kIntegrate, t);

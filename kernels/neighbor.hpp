@@ -40,6 +40,7 @@ namespace hf {
 
 struct Pair {
   std::uint32_t i, j;
+  friend bool operator==(Pair a, Pair b) { return a.i == b.i && a.j == b.j; }
 };
 
 // Grain-wall contact candidates with their springs, sorted by (grain, wall).
@@ -115,6 +116,19 @@ class NeighborList {
   long filters = 0;
   long version = 0;  // changes at every build and filter (schedules are planned per version)
   double near_delta() const { return kNearFraction * skin; }
+
+  // The skin check's bits: what grain k's move to x since the list asks for. kRebuild: more than
+  // skin/2 since the build (lim2 = rebuild_lim2()); kRefilter: more than delta since the last
+  // filter (near2 = refilter_lim2()).
+  static constexpr int kRebuild = 1, kRefilter = 2;
+  double rebuild_lim2() const { return 0.25 * skin * skin; }
+  double refilter_lim2() const { return near_delta() * near_delta(); }
+  HF_INLINE int moved_past_skin(std::size_t k, const Vec3& x, double lim2) const {
+    return norm2(x - ref_pos[k]) > lim2 ? kRebuild : 0;
+  }
+  HF_INLINE int moved_past_near(std::size_t k, const Vec3& x, double near2) const {
+    return norm2(x - filter_pos[k]) > near2 ? kRefilter : 0;
+  }
   bool filtered() const { return filtered_; }
   std::size_t listed_pairs() const { return filtered_ ? full_pairs_.size() : pairs.size(); }
 
@@ -129,7 +143,7 @@ class NeighborList {
     const std::vector<Pair>& all = filtered_ ? full_pairs_ : pairs;
     std::size_t c = 0;
     for (const Pair& q : all) {
-      const bool match = c < pairs.size() && pairs[c].i == q.i && pairs[c].j == q.j;
+      const bool match = c < pairs.size() && pairs[c] == q;
       const bool live = match && c < zeta.size() && c < touching.size();
       f(q, live ? zeta[c] : Vec3{}, live ? touching[c] : std::uint8_t{kApart});
       c += match;
@@ -171,9 +185,9 @@ class NeighborList {
   bool needs_rebuild(const ParticleArrays& P) const {
     const std::size_t n = P.size();
     if (ref_pos.size() != n) return true;
-    const double lim2 = 0.25 * skin * skin;
+    const double lim2 = rebuild_lim2();
     for (std::size_t k = 0; k < n; ++k)
-      if (norm2(P.pos[k] - ref_pos[k]) > lim2) return true;
+      if (moved_past_skin(k, P.pos[k], lim2)) return true;
     return false;
   }
 
@@ -383,7 +397,7 @@ class NeighborList {
       const std::uint32_t c_end = block_begin[b + 1];
       for (std::uint32_t p = full_block_begin_[b]; p < full_block_begin_[b + 1]; ++p) {
         const Pair q = full_pairs_[p];
-        const bool live = c < c_end && pairs[c].i == q.i && pairs[c].j == q.j;
+        const bool live = c < c_end && pairs[c] == q;
         if (keep_[p]) {
           next_pairs_[out] = q;
           next_sqrt_reff_[out] = full_sqrt_reff_[p];
