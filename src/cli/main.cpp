@@ -1,4 +1,5 @@
 // hopperflow command line: run a scene, resume a run, export snapshots, analyse runs.
+#include <malloc.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -28,6 +29,15 @@ int main(int argc, char** argv) {
     ::setenv("GOMP_SPINCOUNT", "50000", 1);
     ::execv("/proc/self/exe", argv);  // returns only on failure: then go on as we are
   }
+  // Checkpoints and snapshots build each file in memory (9 MB for 20000 grains, with the HDF5
+  // image and the copies it is made from) and free it. glibc maps blocks that large afresh at
+  // each allocation and unmaps them at free, so every write touched fresh pages: ~9000 page
+  // faults per checkpoint, 80 of its 93 ms on this VM. Blocks up to 32 MiB (glibc's largest
+  // threshold) now come from the heap, and up to 1 GiB of freed heap is kept for the next write:
+  // a checkpoint of the peer state takes ~20 ms (docs/performance.md, "Outside the step").
+  // Larger files (1e6 grains) are still mapped afresh; no result depends on this.
+  ::mallopt(M_MMAP_THRESHOLD, 32 << 20);
+  ::mallopt(M_TRIM_THRESHOLD, 1 << 30);
   hf::h5::configure_error_printing();  // HDF5's stack only with HOPPERFLOW_HDF5_ERRORS=1
   CLI::App app{"hopperflow: DEM of granular discharge through conical hoppers, with analysis"};
   app.require_subcommand(1);
