@@ -11,6 +11,7 @@
 #include <gtest/gtest-spi.h>
 #include <gtest/gtest.h>
 #include <omp.h>
+#include <sched.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -2121,4 +2122,36 @@ TEST(RunFiles, EndStateIsWrittenAndXdmfIndexListsEverySnapshotWithItsTime) {
   EXPECT_EQ(steps, snaps.size());
   EXPECT_EQ(points, last.size());
   EXPECT_EQ(comps, 3u);
+}
+
+// The program restarts itself once to set a bounded spin (src/cli/main.cpp). With OMP_PROC_BIND
+// set, libgomp had already bound the first process to its first CPU, and the restarted program
+// put both threads on that CPU (half the speed). Each thread must keep a place of its own.
+TEST(RunThreads, BoundThreadsKeepDistinctCpusAcrossTheSpinRestart) {
+  cpu_set_t mine;
+  ASSERT_EQ(::sched_getaffinity(0, sizeof mine, &mine), 0);
+  if (CPU_COUNT(&mine) < 2) GTEST_SKIP() << "needs two CPUs";
+  const fs::path dir = fresh("bound");
+  const fs::path scene = write_file(base_dir() / "bound.toml",
+                                    replace(kHopperScene, "duration = 0.05", "duration = 0.0001"));
+  const fs::path err = base_dir() / "bound.err";
+  // No wait policy and no spin count, so the restart happens; libgomp prints each thread's CPUs.
+  const std::string cmd =
+      "env -u OMP_WAIT_POLICY -u GOMP_SPINCOUNT OMP_PROC_BIND=close OMP_PLACES=threads "
+      "OMP_DISPLAY_AFFINITY=true OMP_AFFINITY_FORMAT='hf-affinity %n %A' '" +
+      std::string(HOPPERFLOW_BINARY) + "' run '" + scene.string() + "' --out '" + dir.string() +
+      "' -t 2 -q > /dev/null 2> '" + err.string() + "'";
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << slurp(err);
+  std::map<int, std::string> cpus;  // thread -> its CPUs, as first displayed
+  std::istringstream in(slurp(err));
+  for (std::string tag; in >> tag;) {
+    if (tag != "hf-affinity") continue;
+    int thread = -1;
+    std::string set;
+    in >> thread >> set;
+    cpus.emplace(thread, set);
+  }
+  ASSERT_TRUE(cpus.count(0) && cpus.count(1)) << "no affinity shown for both threads:\n"
+                                              << slurp(err);
+  EXPECT_NE(cpus[0], cpus[1]) << "both threads run on CPUs " << cpus[0];
 }

@@ -1,11 +1,14 @@
 // hopperflow command line: run a scene, resume a run, export snapshots, analyse runs.
 #include <malloc.h>
+#include <omp.h>
+#include <sched.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
 #include <cstdlib>
 #include <iostream>
 #include <string>
+#include <vector>
 
 #include "analysis/cli.hpp"
 #include "io/h5util.hpp"
@@ -13,6 +16,30 @@
 #include "run/check.hpp"
 #include "run/run.hpp"
 #include "run/version.hpp"
+
+namespace {
+
+// With OMP_PROC_BIND or OMP_PLACES set, libgomp binds the initial thread to the first place when
+// it loads, and exec keeps that mask: the restarted program saw one CPU, put every thread on it
+// and ran 2 threads at 23.6 M particle-steps/s instead of 39 M (the peer scene). The places,
+// which libgomp made from the mask the program started with, give that mask back.
+void unbind_for_exec() {
+  cpu_set_t cpus;
+  CPU_ZERO(&cpus);
+  bool any = false;
+  for (int p = 0; p < omp_get_num_places(); ++p) {
+    std::vector<int> ids(static_cast<std::size_t>(omp_get_place_num_procs(p)));
+    omp_get_place_proc_ids(p, ids.data());
+    for (const int id : ids)
+      if (id >= 0 && id < CPU_SETSIZE) {
+        CPU_SET(id, &cpus);
+        any = true;
+      }
+  }
+  if (any) ::sched_setaffinity(0, sizeof cpus, &cpus);  // on failure: go on as we are
+}
+
+}  // namespace
 
 // long: one CLI11 declaration per subcommand and option, then one dispatch per subcommand, read
 // top to bottom as the command's reference; splitting it would scatter the options' help.
@@ -27,6 +54,7 @@ int main(int argc, char** argv) {
   // 2.8-3.4 M. OMP_WAIT_POLICY=passive or active overrides it.
   if (!std::getenv("OMP_WAIT_POLICY") && !std::getenv("GOMP_SPINCOUNT")) {
     ::setenv("GOMP_SPINCOUNT", "50000", 1);
+    unbind_for_exec();
     ::execv("/proc/self/exe", argv);  // returns only on failure: then go on as we are
   }
   // Checkpoints and snapshots build each file in memory (9 MB for 20000 grains, with the HDF5
