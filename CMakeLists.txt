@@ -124,6 +124,10 @@ if(HOPPERFLOW_BUILD_BENCH)
   add_executable(hf_bench ${HF_BENCH_SOURCES})
   target_link_libraries(hf_bench PRIVATE hf_core benchmark::benchmark)
   set_target_properties(hf_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+  # Whether the two CPUs share a last-level cache now (the host moves the vCPUs; bench/tools).
+  add_executable(hf_core_probe bench/tools/core_probe.cpp)
+  find_package(Threads REQUIRED)
+  target_link_libraries(hf_core_probe PRIVATE Threads::Threads)
   # A deliberately slowed benchmark, to test the regression check (bench/inject_delay.hpp):
   # -DHOPPERFLOW_BENCH_INJECT_DELAY_US=200 makes every timed step of hf_bench busy-wait 200 us.
   # The header is force-included, so the benchmark loops need only `hf_bench_inject_delay();`.
