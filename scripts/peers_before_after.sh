@@ -21,6 +21,10 @@ cp -u "$peers"/lammps/*.lmp "$peers"/lammps/in.* "$work"/
 MPIRUN="mpirun --allow-run-as-root -np 2 --bind-to core"
 export OMP_NUM_THREADS=1
 for t in 1 2; do python3 "$peers/data_to_scene.py" "$work/flowing.data" "$out/hf_t$t.toml" $t "$STEPS"; done
+# Whether the two CPUs share a last-level cache (the 2-thread figures depend on it; README).
+probe=$(dirname "$AFTER")/hf_core_probe
+llc() { if [ -x "$probe" ]; then "$probe" || true; else echo "unknown (no $probe)"; fi; }
+llc > "$out/llc_start.txt"
 for r in $(seq 1 "$REPS"); do
   (cd "$work" &&
    lmp -in in.discharge -var model hertzhist -var nsteps "$STEPS" -log "$out/lmp.np1.run$r" > /dev/null &&
@@ -33,6 +37,7 @@ for r in $(seq 1 "$REPS"); do
     done
   done
 done
+llc > "$out/llc_end.txt"
 python3 - "$out" "$REPS" "$STEPS" <<'PY'
 import json, re, statistics, sys
 out, reps, steps = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
@@ -66,6 +71,8 @@ for side in ("before", "after"):
     lines.append(f"\n{side}: 2-thread scaling {statistics.median(s):.2f}x ({min(s):.2f}-{max(s):.2f})")
 l = [b / a for a, b in zip(rows[0][2], rows[1][2])]
 lines.append(f"LAMMPS: 2-rank scaling {statistics.median(l):.2f}x ({min(l):.2f}-{max(l):.2f})")
+for when in ("start", "end"):
+    lines.append(f"last-level cache at the {when}: " + open(f"{out}/llc_{when}.txt").read().strip())
 open(f"{out}/RESULT.md", "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY

@@ -145,8 +145,18 @@ def main():
             print(f"FAIL: perf-ab exited {rc}")
             return 1
         with open(out) as f:
-            res = json.load(f)["results"]
+            record = json.load(f)
+        res = record["results"]
     ok = rc == want_rc
+    # The vCPUs' cache state at both ends, from the hf_core_probe beside HEAD's hf_bench.
+    probe_ok = True
+    if os.access(os.path.join(os.path.dirname(os.path.abspath(a.slow)), "hf_core_probe"), os.X_OK):
+        for key in ("llc_start", "llc_end"):
+            st = record.get(key)
+            if not (isinstance(st, dict) and isinstance(st.get("shared_llc"), bool)
+                    and st.get("cross_ns", 0) > 0):
+                print(f"FAIL: the record's {key} is {st!r}, not the probe's answer")
+                probe_ok = False
     if a.mode == "slowed":
         verdicts = {t: r["verdict"] for t, r in res.items()}
         excused = {t: excused_miss(r, 1.0 - expect[t], a.threshold) for t, r in res.items()
@@ -160,7 +170,7 @@ def main():
     else:
         print(f"{'ok' if ok else 'FAIL'}: identical builds {'pass' if ok else 'were flagged'} "
               f"(perf-ab exit {rc})")
-    return 0 if ok else 1
+    return 0 if ok and probe_ok else 1
 
 
 if __name__ == "__main__":
