@@ -148,9 +148,11 @@ def main():
             record = json.load(f)
         res = record["results"]
     ok = rc == want_rc
-    # The vCPUs' cache state at both ends, from the hf_core_probe beside HEAD's hf_bench.
+    # The vCPUs' cache state at both ends, from the hf_core_probe beside HEAD's hf_bench (where
+    # it runs here: it needs 2 CPUs).
     probe_ok = True
-    if os.access(os.path.join(os.path.dirname(os.path.abspath(a.slow)), "hf_core_probe"), os.X_OK):
+    probe = os.path.join(os.path.dirname(os.path.abspath(a.slow)), "hf_core_probe")
+    if os.access(probe, os.X_OK) and subprocess.run([probe], capture_output=True).returncode == 0:
         for key in ("llc_start", "llc_end"):
             st = record.get(key)
             if not (isinstance(st, dict) and isinstance(st.get("shared_llc"), bool)
