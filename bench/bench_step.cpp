@@ -412,7 +412,7 @@ void BM_PairForces(benchmark::State& state) {
     for (int b = 0; b < nl.blocks(); ++b) {
 #if defined(__x86_64__) && defined(__GNUC__)
       if (avx512) {
-        hf::pair_block_avx512<hf::PaperLaw>(P, nl, mat, kDtPaper, b);
+        hf::pair_block_avx512<hf::PaperLaw>(P, nl, mat, kDtPaper, b, nullptr);
         continue;
       }
 #endif

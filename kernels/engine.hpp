@@ -25,6 +25,7 @@
 #include "pair_avx512.hpp"
 #include "pair_chunked.hpp"
 #include "particles.hpp"
+#include "range_exchange.hpp"
 #include "schedule.hpp"
 #include "step_profile.hpp"
 #include "walls.hpp"
@@ -56,9 +57,9 @@ void pair_block_generic(ParticleArrays& P, NeighborList& nl, const Mat& mat, dou
 #if defined(__x86_64__) && defined(__GNUC__)
 template <class Law, class Mat, bool kJac = false>
 HF_TARGET_AVX512 void pair_block_avx512(ParticleArrays& P, NeighborList& nl, const Mat& mat,
-                                        double dt, int b) {
+                                        double dt, int b, const UpperState* up) {
   if constexpr (std::is_same_v<Mat, UniformMaterial> || std::is_same_v<Mat, GrainsUniform>)
-    avx512::pair_block<Law, kJac>(P, nl, grain_policy(mat), dt, b);
+    avx512::pair_block<Law, kJac>(P, nl, grain_policy(mat), dt, b, up);
   else if constexpr (kJac)
     pair_block_jacobian<Law>(P, nl, mat, dt, b);
   else
@@ -69,17 +70,20 @@ HF_TARGET_AVX512 void pair_block_avx512(ParticleArrays& P, NeighborList& nl, con
 template <class Law, Integrator kInt, class Mat>
 int finish_layer_generic(ParticleArrays& P, NeighborList& nl, const WallSet& walls, WallContacts& W,
                          const Mat& mat, double dt, Vec3 g, int L, bool next, Vec3* a_new,
-                         Vec3* w_new, StepProfile::Thread* prof) {
-  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new, prof);
+                         Vec3* w_new, StepProfile::Thread* prof, const Vec3a* down_f,
+                         const Vec3a* down_t) {
+  return finish_layer_body<Law, kInt>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new, prof,
+                                      down_f, down_t);
 }
 #if defined(__x86_64__) && defined(__GNUC__)
 template <class Law, Integrator kInt, class Mat>
 HF_TARGET_AVX512 int finish_layer_avx512(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
                                          WallContacts& W, const Mat& mat, double dt, Vec3 g, int L,
                                          bool next, Vec3* a_new, Vec3* w_new,
-                                         StepProfile::Thread* prof) {
+                                         StepProfile::Thread* prof, const Vec3a* down_f,
+                                         const Vec3a* down_t) {
   return finish_layer_body<Law, kInt, Mat, true>(P, nl, walls, W, mat, dt, g, L, next, a_new, w_new,
-                                                 prof);
+                                                 prof, down_f, down_t);
 }
 #endif
 
@@ -94,6 +98,9 @@ struct EngineSettings {
   // Grains all of one material but walls of others: the one-material pair kernels (same
   // results either way; false takes the general table, for the tests that show it).
   bool uniform_grain_kernels = true;
+  // Copies for what two threads pass each other at their ranges' boundaries (range_exchange.hpp;
+  // AVX-512 kernels, Gear and Verlet). Same results either way; false for the tests that show it.
+  bool range_exchange = true;
 };
 
 // Thrown when the state stops being physical (NaN, or overlaps beyond what Hertz contact at this
@@ -173,6 +180,9 @@ class Engine {
 
   void step() { run(1); }
 
+  // The blocks whose upper layer goes through the range boundary copies (range_exchange.hpp).
+  const std::vector<int>& range_boundaries() const { return exchange_.boundaries(); }
+
   // nsteps steps in one parallel region. Between calls the state is that after a whole step.
   void run(long nsteps) {
     if (nsteps > 0) run_fn_(*this, nsteps);
@@ -227,6 +237,7 @@ class Engine {
   RunFn run_fn_ = nullptr;
   ForceFn eval_forces_ = nullptr;
   StepSchedule schedule_;
+  RangeExchange exchange_;
   // Per thread and step parity: did a grain of this thread move more than skin/2 (one cache
   // line per thread, so flags of different threads never share one).
   struct alignas(64) MovedFlag {
@@ -295,17 +306,27 @@ class Engine {
     const std::size_t k0 = e.neighbors.layer_begin[L];
     Vec3* const a_new = LayerScratch::at(sc.a_new, k0);
     Vec3* const w_new = LayerScratch::at(sc.w_new, k0);
+    const Vec3a *down_f = e.exchange_.down_force(L), *down_t = e.exchange_.down_torque(L);
 #if defined(__x86_64__) && defined(__GNUC__)
-    if (e.settings.isa == Isa::kAvx512) {
+    if (e.settings.isa == Isa::kAvx512)
       moved |= finish_layer_avx512<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
                                               mat, e.settings.dt, e.settings.gravity, L, next,
-                                              a_new, w_new, prof);
-      return;
-    }
+                                              a_new, w_new, prof, down_f, down_t);
+    else
 #endif
-    moved |= finish_layer_generic<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
-                                             mat, e.settings.dt, e.settings.gravity, L, next, a_new,
-                                             w_new, prof);
+      moved |= finish_layer_generic<Law, kInt>(e.particles, e.neighbors, e.walls, e.wall_contacts,
+                                               mat, e.settings.dt, e.settings.gravity, L, next,
+                                               a_new, w_new, prof, down_f, down_t);
+    e.exchange_.after_finish(e.particles, e.neighbors, L);
+  }
+
+  // After a plan and at each run's start (serial): the range boundaries' copies, where they pay.
+  template <Integrator kInt>
+  void setup_exchange(int nthreads) {
+    const bool on = settings.range_exchange && settings.isa == Isa::kAvx512 &&
+                    kInt != Integrator::kImplicitDamping && nthreads > 1 &&
+                    schedule_.threads() == nthreads && planned_for_ == neighbors.version;
+    exchange_.setup(particles, neighbors, on ? schedule_.boundaries() : std::vector<int>{});
   }
 
   // nsteps steps in one parallel region: the first step starts with a prediction pass; each
@@ -353,6 +374,8 @@ class Engine {
         e.schedule_.reset_claims(0);  // step 0's
       profile_mark(prof, StepProfile::kPredict, t);
 #pragma omp barrier
+#pragma omp single
+      e.setup_exchange<kInt>(nt);  // the prediction changed the state the copies hold
       profile_mark(prof, StepProfile::kWait, t);
       for (long s = 0; s < nsteps; ++s) {
         const int par = static_cast<int>(s & 1);
@@ -365,7 +388,10 @@ class Engine {
         if (rebuild || e.schedule_.threads() != nt || e.planned_for_ != nl.version) {
 #pragma omp barrier
 #pragma omp single
-          e.plan_schedule(nt);
+          {
+            e.plan_schedule(nt);
+            e.setup_exchange<kInt>(nt);
+          }
           profile_mark(prof, StepProfile::kRebuild, t);
         } else if (tid == 0) {
           e.schedule_.reset_claims(par ^ 1);  // used at step s + 1, after this step's barrier
@@ -378,13 +404,14 @@ class Engine {
           constexpr bool kJac = kInt == Integrator::kImplicitDamping;
 #if defined(__x86_64__) && defined(__GNUC__)
           if (e.settings.isa == Isa::kAvx512)
-            pair_block_avx512<Law, Mat, kJac>(P, nl, mat, dt, b);
+            pair_block_avx512<Law, Mat, kJac>(P, nl, mat, dt, b, e.exchange_.upper_state(b));
           else
 #endif
               if constexpr (kJac)
             pair_block_jacobian<Law>(P, nl, mat, dt, b);
           else
             pair_block_generic<Law>(P, nl, mat, dt, b);
+          e.exchange_.after_block(nl, n, b);  // before arrive(): the finish of b + 1 reads it
           profile_mark(prof, StepProfile::kPairs, t);
           if (e.schedule_.arrive(b)) finish_layer<Law, kInt>(e, mat, b, next, tid, moved, prof);
           if (b + 1 < nl.blocks() && e.schedule_.arrive(b + 1))
@@ -392,6 +419,7 @@ class Engine {
           if (prof) t = StepProfile::now();
         }
         e.moved_[tid].v[par ^ 1] = moved;
+        if (next) e.exchange_.prefetch(nl, e.schedule_.first_block(tid));
 #pragma omp barrier
         profile_mark(prof, StepProfile::kWait, t);
       }

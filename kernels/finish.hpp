@@ -131,7 +131,8 @@ HF_INLINE void integrate_flat(const IntegratorArrays& r, double dt) {
 template <class Law, Integrator kInt, class Mat, bool kSimdWalls = false>
 HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallSet& walls,
                                 WallContacts& W, const Mat& mat, double dt, Vec3 g, int L,
-                                bool next, Vec3* a_new, Vec3* w_new, StepProfile::Thread* prof) {
+                                bool next, Vec3* a_new, Vec3* w_new, StepProfile::Thread* prof,
+                                const Vec3a* down_f = nullptr, const Vec3a* down_t = nullptr) {
   constexpr bool kRot = Law::TangentialLaw::kHasFriction;
   const std::size_t k0 = nl.layer_begin[L], k1 = nl.layer_begin[L + 1], n = P.size();
   double t = prof ? StepProfile::now() : 0.0;
@@ -171,13 +172,26 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
     // The sums and the new accelerations in one pass over the layer; the few grains with wall
     // candidates get theirs again after the walls, from the same expressions (the same bits as
     // sums, then walls, then every grain's acceleration).
+    // A layer above a range boundary takes its down sums from the exchange's copy (down_f,
+    // down_t, by grain), which only the block below writes; it must not clear it.
     Vec3a *sum_f = nl.acc.force.data(), *sum_t = nl.acc.torque.data();  // up at k, down at n + k
-    for (std::size_t k = k0; k < k1; ++k) {
-      P.force[k] = take_sum(sum_f[k], sum_f[n + k]);
-      a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
-      if constexpr (kRot) {
-        P.torque[k] = take_sum(sum_t[k], sum_t[n + k]);
-        w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+    if (down_f) {
+      for (std::size_t k = k0; k < k1; ++k) {
+        P.force[k] = take_up_sum(sum_f[k], down_f[k]);
+        a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
+        if constexpr (kRot) {
+          P.torque[k] = take_up_sum(sum_t[k], down_t[k]);
+          w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+        }
+      }
+    } else {
+      for (std::size_t k = k0; k < k1; ++k) {
+        P.force[k] = take_sum(sum_f[k], sum_f[n + k]);
+        a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
+        if constexpr (kRot) {
+          P.torque[k] = take_sum(sum_t[k], sum_t[n + k]);
+          w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
+        }
       }
     }
     profile_mark(prof, StepProfile::kSums, t);

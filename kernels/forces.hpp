@@ -159,6 +159,12 @@ HF_INLINE Vec3 take_sum(Vec3a& up, Vec3a& down) {
   down = Vec3a{};
   return total;
 }
+// The same sum, with the down half read from a copy that its writer clears (range_exchange.hpp).
+HF_INLINE Vec3 take_up_sum(Vec3a& up, const Vec3a& down) {
+  const Vec3 total = up + down;
+  up = Vec3a{};
+  return total;
+}
 
 // Every grain-grain contact (all blocks), then each grain's sum into P.force and P.torque
 // (overwritten). Orphaned worksharing: inside a parallel region the blocks are shared, outside

@@ -24,6 +24,7 @@
 #include "forces.hpp"
 #include "neighbor.hpp"
 #include "particles.hpp"
+#include "range_exchange.hpp"
 
 #if defined(__clang__)
 // clang (the fuzz and ThreadSanitizer builds) has no prefer-vector-width in a target attribute.
@@ -330,7 +331,8 @@ HF_TARGET_AVX512 HF_INLINE Vd<G> cell_secant(const Vd<G>& g, const Vd<G>& root_f
 
 struct PairConsts {
   double E, A, kt, gt, mus, mud, dt;
-  double back;  // -1 / k_t, as CundallStrack computes it
+  double back;      // -1 / k_t, as CundallStrack computes it
+  UpperState up{};  // where the pair kernel reads its upper grains' state (range_exchange.hpp)
 };
 
 // CundallStrack::force for 8 G contacts (the same operations): the tangential force F_t of the
@@ -416,7 +418,7 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
   const ISpan<G> is = i_span<G>(pp, P.size());
-  const V3G<G> xa = load_i<G>(P.pos.data(), pp, is), xb = load<false, G>(P.pos.data(), pp);
+  const V3G<G> xa = load_i<G>(P.pos.data(), pp, is), xb = load<false, G>(k.up.pos, pp);
   const Vd<G> dxx = sub(xb.x, xa.x), dxy = sub(xb.y, xa.y), dxz = sub(xb.z, xa.z);
   const Vd<G> d2 = dot3(dxx, dxy, dxz, dxx, dxy, dxz);
   const Vd<G> ri = load_i<G>(P.radius.data(), pp, is), rj = load<false, G>(P.radius.data(), pp);
@@ -442,10 +444,10 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   const Vd<G> xi = sub(rsum, d);
   const Vd<G> half = set1<G>(0.5);
   const Vd<G> ai = sub(ri, mul(half, xi)), aj = sub(rj, mul(half, xi));
-  const V3G<G> va = load_i<G>(P.vel.data(), pp, is), vb = load<false, G>(P.vel.data(), pp);
+  const V3G<G> va = load_i<G>(P.vel.data(), pp, is), vb = load<false, G>(k.up.vel, pp);
   Vd<G> vx = sub(vb.x, va.x), vy = sub(vb.y, va.y), vz = sub(vb.z, va.z);
   if constexpr (kFriction) {
-    const V3G<G> wa = load_i<G>(P.omega.data(), pp, is), wb = load<false, G>(P.omega.data(), pp);
+    const V3G<G> wa = load_i<G>(P.omega.data(), pp, is), wb = load<false, G>(k.up.omega, pp);
     const Vd<G> wx = add(mul(ai, wa.x), mul(aj, wb.x));
     const Vd<G> wy = add(mul(ai, wa.y), mul(aj, wb.y));
     const Vd<G> wz = add(mul(ai, wa.z), mul(aj, wb.z));
@@ -584,11 +586,12 @@ HF_TARGET_AVX512 HF_INLINE std::uint32_t chunks(ParticleArrays& P, NeighborList&
 // faster until the near list, and 2 % slower since (docs/performance.md, "Where the time goes").
 template <class Law, bool kJac = false>
 HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const UniformMaterial& mat,
-                                 double dt, int b) {
+                                 double dt, int b, const UpperState* up = nullptr) {
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
-  const PairConsts k{mat.p.E_eff, mat.p.A,    mat.p.k_t, mat.p.gamma_t,
-                     mat.p.mu_s,  mat.p.mu_d, dt,        -1.0 / mat.p.k_t};
+  PairConsts k{mat.p.E_eff, mat.p.A,    mat.p.k_t, mat.p.gamma_t,
+               mat.p.mu_s,  mat.p.mu_d, dt,        -1.0 / mat.p.k_t};
+  k.up = up ? *up : UpperState{P.pos.data(), P.vel.data(), P.omega.data()};
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];

@@ -38,6 +38,20 @@ class StepSchedule {
 
   int threads() const { return threads_; }
   int blocks() const { return blocks_; }
+  // The block thread t takes first at every step, or -1 if its range is empty.
+  int first_block(int t) const {
+    if (t >= threads_ || range_[t] >= range_[t + 1]) return -1;
+    return mapped(t, from_top_[t] ? range_[t + 1] - 1 : range_[t]);
+  }
+  // The last block of each range that another range follows: each reads the layer above it,
+  // which another thread finishes (range_exchange.hpp).
+  std::vector<int> boundaries() const {
+    std::vector<int> b;
+    for (int r = 0; r + 1 < threads_; ++r)
+      if (range_[r] < range_[r + 1] && range_[r + 1] < range_[r + 2])
+        b.push_back(range_[r + 1] - 1);
+    return b;
+  }
 
   // Plans for `nthreads` threads over blocks with the given costs (any non-negative units).
   void plan(const std::vector<double>& cost, int nthreads) {
@@ -57,6 +71,14 @@ class StepSchedule {
     from_top_.assign(nthreads, 0);
     for (int r = 0; r < nthreads && nthreads > 1; ++r)
       if (range_[r + 1] - range_[r] > 1) from_top_[r] = cost[range_[r + 1] - 1] > cost[range_[r]];
+    // Where two owners start at the same boundary, the layer they share was finished by whichever
+    // completed its block last, a coin toss at each step that moved the layer's data between the
+    // threads' caches. The upper owner now takes its first two blocks in swapped order, so that
+    // it finishes that layer itself at (nearly) every step.
+    swap_first_.assign(nthreads, 0);
+    for (int r = 0; r + 1 < nthreads; ++r)
+      if (from_top_[r] && !from_top_[r + 1] && range_[r + 2] - range_[r + 1] >= 3)
+        swap_first_[r + 1] = 1;
     for (int s = 0; s < 2; ++s) {
       if (claim_cap_ < nthreads) claims_[s] = std::make_unique<Claim[]>(nthreads);
       reset_claims(s);
@@ -77,7 +99,7 @@ class StepSchedule {
 
   // The next block for thread t at step parity s, or -1 when every block of the step is taken.
   int claim(int s, int t) {
-    if (int b = take(claims_[s][t].v, from_top_[t]); b >= 0) return b;
+    if (int b = take(claims_[s][t].v, from_top_[t]); b >= 0) return mapped(t, b);
     for (;;) {  // steal from the cheaper end of the range with the most left
       int best = -1;
       std::uint32_t most = 0;
@@ -90,7 +112,7 @@ class StepSchedule {
         }
       }
       if (best < 0) return -1;
-      if (int b = take(claims_[s][best].v, !from_top_[best]); b >= 0) return b;
+      if (int b = take(claims_[s][best].v, !from_top_[best]); b >= 0) return mapped(best, b);
     }
   }
 
@@ -129,11 +151,19 @@ class StepSchedule {
   static int take(std::atomic<std::uint64_t>& a, bool top) {
     return top ? take_high(a) : take_low(a);
   }
+  // Range r's claims are positions in it; the block at a position is the position itself, except
+  // for the first two of a range that swaps them.
+  int mapped(int r, int pos) const {
+    if (!swap_first_[r]) return pos;
+    const int lo = range_[r];
+    return pos == lo ? lo + 1 : (pos == lo + 1 ? lo : pos);
+  }
   static int initial(int L) { return L == 0 ? 1 : 2; }
 
   int threads_ = 0, blocks_ = 0, claim_cap_ = 0, pending_cap_ = 0;
   std::vector<int> range_;
-  std::vector<char> from_top_;  // per range: its owner starts at its top (costlier) end
+  std::vector<char> from_top_;    // per range: its owner starts at its top (costlier) end
+  std::vector<char> swap_first_;  // per range: its owner takes its first two blocks swapped
   std::unique_ptr<Claim[]> claims_[2];
   std::unique_ptr<std::atomic<int>[]> pending_;
 };

@@ -453,6 +453,40 @@ TEST(EngineThreads, OneAndTwoThreadsAgreeToTheBit) {
   EXPECT_EQ(a.neighbors.rebuilds, b.neighbors.rebuilds);
 }
 
+// The range boundary's copies (range_exchange.hpp): 2 threads with them, 2 threads without them
+// and 1 thread agree to the bit over 1000 steps with re-sorts, the run split into three calls
+// (each call's start refills the copies from the predicted state).
+TEST(EngineThreads, RangeExchangeSameBitsWithAndWithoutTheCopies) {
+  Engine a, b, c;
+  for (Engine* e : {&a, &b, &c}) {
+    build_lattice_bed(*e, 781, 1.0, 100.0);
+    e->settings.skin = 0.1 * kR;
+  }
+  if (a.settings.isa != Isa::kAvx512) GTEST_SKIP() << "the copies serve the AVX-512 kernels only";
+  b.settings.range_exchange = false;
+  {
+    OmpThreads two(2);
+    a.init();
+    a.run(300);
+    ASSERT_EQ(a.range_boundaries().size(), 1u) << "the copies must be in use";
+    a.run(1);
+    a.run(699);
+    b.init();
+    b.run(1000);
+    EXPECT_TRUE(b.range_boundaries().empty());
+  }
+  {
+    OmpThreads one(1);
+    c.init();
+    c.run(1000);
+  }
+  EXPECT_GE(a.neighbors.rebuilds, 3);
+  EXPECT_GT(a.diagnostics().contacts, 1000u);
+  expect_same_state(a, b);
+  expect_same_state(a, c);
+  EXPECT_EQ(a.neighbors.rebuilds, c.neighbors.rebuilds);
+}
+
 // The near list (neighbor.hpp): the kernels over the pairs within r_i + r_j + 2 delta of the last
 // filter give the bits of the kernels over the whole Verlet list, through filters and re-sorts;
 // the histories of the two lists (the near one expanded, as a checkpoint stores it) agree too.
@@ -1378,10 +1412,15 @@ TEST(EngineSchedule, OwnersStartCostlyThievesTakeCheapEveryBlockOnce) {
   const std::vector<double> cost = {1, 2, 4, 8, 8, 4, 2, 1};
   StepSchedule s;
   s.plan(cost, 2);
-  // Thread 0 owns 0-3 (cheap at the bottom): it starts at 3; thread 1 owns 4-7: starts at 4.
+  // Thread 0 owns 0-3 (cheap at the bottom): it starts at 3; thread 1 owns 4-7 and starts at
+  // its bottom too, but with its first two blocks swapped (5, then 4), so that it completes the
+  // layer the two share (4) and finishes it at every step.
+  EXPECT_EQ(s.first_block(0), 3);
+  EXPECT_EQ(s.first_block(1), 5);
+  EXPECT_EQ(s.boundaries(), std::vector<int>{3});
   EXPECT_EQ(s.claim(0, 0), 3);
-  EXPECT_EQ(s.claim(0, 1), 4);
   EXPECT_EQ(s.claim(0, 1), 5);
+  EXPECT_EQ(s.claim(0, 1), 4);
   EXPECT_EQ(s.claim(0, 1), 6);
   EXPECT_EQ(s.claim(0, 1), 7);
   // Thread 1's range is empty: it steals thread 0's cheapest block, 0, then 1.
@@ -1391,7 +1430,7 @@ TEST(EngineSchedule, OwnersStartCostlyThievesTakeCheapEveryBlockOnce) {
   EXPECT_EQ(s.claim(0, 0), -1);
   EXPECT_EQ(s.claim(0, 1), -1);
   // The other parity is untouched, and a reset makes this one whole again.
-  EXPECT_EQ(s.claim(1, 1), 4);
+  EXPECT_EQ(s.claim(1, 1), 5);
   s.reset_claims(0);
   EXPECT_EQ(s.claim(0, 0), 3);
   // One thread climbs from the bottom whatever the costs.
