@@ -182,6 +182,10 @@ class Engine {
 
   // The blocks whose upper layer goes through the range boundary copies (range_exchange.hpp).
   const std::vector<int>& range_boundaries() const { return exchange_.boundaries(); }
+  // Steps run with those copies, and how often the measured choice switched them on or off.
+  long exchange_steps() const { return exchange_steps_; }
+  long exchange_switches() const { return exchange_switches_; }
+  const ExchangeChooser& exchange_choice() const { return exchange_choice_; }
 
   // nsteps steps in one parallel region. Between calls the state is that after a whole step.
   void run(long nsteps) {
@@ -238,6 +242,8 @@ class Engine {
   ForceFn eval_forces_ = nullptr;
   StepSchedule schedule_;
   RangeExchange exchange_;
+  ExchangeChooser exchange_choice_;
+  long exchange_steps_ = 0, exchange_switches_ = 0;
   // Per thread and step parity: did a grain of this thread move more than skin/2 (one cache
   // line per thread, so flags of different threads never share one).
   struct alignas(64) MovedFlag {
@@ -322,9 +328,13 @@ class Engine {
 
   // After a plan and at each run's start (serial): the range boundaries' copies, where they pay.
   template <Integrator kInt>
+  bool exchange_applies(int nthreads) const {
+    return settings.range_exchange && settings.isa == Isa::kAvx512 &&
+           kInt != Integrator::kImplicitDamping && nthreads > 1;
+  }
+  template <Integrator kInt>
   void setup_exchange(int nthreads) {
-    const bool on = settings.range_exchange && settings.isa == Isa::kAvx512 &&
-                    kInt != Integrator::kImplicitDamping && nthreads > 1 &&
+    const bool on = exchange_applies<kInt>(nthreads) && exchange_choice_.use() &&
                     schedule_.threads() == nthreads && planned_for_ == neighbors.version;
     exchange_.setup(particles, neighbors, on ? schedule_.boundaries() : std::vector<int>{});
   }
@@ -377,10 +387,29 @@ class Engine {
 #pragma omp single
       e.setup_exchange<kInt>(nt);  // the prediction changed the state the copies hold
       profile_mark(prof, StepProfile::kWait, t);
+      const bool choose = e.exchange_applies<kInt>(nt);
+      double step_start = 0;  // thread 0's, for the exchange's choice
+      bool step_counts = false;
       for (long s = 0; s < nsteps; ++s) {
         const int par = static_cast<int>(s & 1);
         int rebuild = 0;
         for (int q = 0; q < nt; ++q) rebuild |= e.moved_[q].v[par];
+        if (choose) {  // thread 0 times the steps and, at a window's start, makes the choice
+          const bool window = (e.step_count + s) % ExchangeChooser::kWindow == 0;
+          if (tid == 0) {
+            const double now = StepProfile::now();
+            if (step_counts) e.exchange_choice_.add(now - step_start);
+            step_start = now;
+            if (window && e.exchange_choice_.next_window()) {
+              e.setup_exchange<kInt>(nt);
+              ++e.exchange_switches_;
+            }
+            step_counts = rebuild == 0 && !window;  // a window's first step may copy
+          }
+          if (window) {  // the same s on every thread
+#pragma omp barrier
+          }
+        }
         if (rebuild & NeighborList::kRebuild)
           nl.build(P, e.walls, e.wall_contacts, e.table);
         else if (rebuild & NeighborList::kRefilter)
@@ -420,6 +449,7 @@ class Engine {
         }
         e.moved_[tid].v[par ^ 1] = moved;
         if (next) e.exchange_.prefetch(nl, e.schedule_.first_block(tid));
+        if (choose && tid == 0) e.exchange_steps_ += e.exchange_.active();
 #pragma omp barrier
         profile_mark(prof, StepProfile::kWait, t);
       }

@@ -410,15 +410,17 @@ HF_TARGET_AVX512 HF_INLINE void frictionless_states(const Mk<G>& on, std::uint8_
   }
 }
 
-// One chunk of 8 G consecutive pairs starting at p0.
-template <bool kDamped, bool kFriction, bool kJac, int G>
+// One chunk of 8 G consecutive pairs starting at p0; kUpper: the upper grains' state from k.up
+// (a range boundary's block, range_exchange.hpp), else from P like the lower grains'.
+template <bool kDamped, bool kFriction, bool kJac, int G, bool kUpper>
 HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const PairConsts& k,
                                       std::uint32_t p0, std::uint32_t split) {
   constexpr int kN = 8 * G;
   const Vd<G> zero = set1<G>(0.0);
   const Pair* pp = nl.pairs.data() + p0;
   const ISpan<G> is = i_span<G>(pp, P.size());
-  const V3G<G> xa = load_i<G>(P.pos.data(), pp, is), xb = load<false, G>(k.up.pos, pp);
+  const V3G<G> xa = load_i<G>(P.pos.data(), pp, is),
+               xb = load<false, G>(kUpper ? k.up.pos : P.pos.data(), pp);
   const Vd<G> dxx = sub(xb.x, xa.x), dxy = sub(xb.y, xa.y), dxz = sub(xb.z, xa.z);
   const Vd<G> d2 = dot3(dxx, dxy, dxz, dxx, dxy, dxz);
   const Vd<G> ri = load_i<G>(P.radius.data(), pp, is), rj = load<false, G>(P.radius.data(), pp);
@@ -444,10 +446,12 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
   const Vd<G> xi = sub(rsum, d);
   const Vd<G> half = set1<G>(0.5);
   const Vd<G> ai = sub(ri, mul(half, xi)), aj = sub(rj, mul(half, xi));
-  const V3G<G> va = load_i<G>(P.vel.data(), pp, is), vb = load<false, G>(k.up.vel, pp);
+  const V3G<G> va = load_i<G>(P.vel.data(), pp, is),
+               vb = load<false, G>(kUpper ? k.up.vel : P.vel.data(), pp);
   Vd<G> vx = sub(vb.x, va.x), vy = sub(vb.y, va.y), vz = sub(vb.z, va.z);
   if constexpr (kFriction) {
-    const V3G<G> wa = load_i<G>(P.omega.data(), pp, is), wb = load<false, G>(k.up.omega, pp);
+    const V3G<G> wa = load_i<G>(P.omega.data(), pp, is),
+                 wb = load<false, G>(kUpper ? k.up.omega : P.omega.data(), pp);
     const Vd<G> wx = add(mul(ai, wa.x), mul(aj, wb.x));
     const Vd<G> wy = add(mul(ai, wa.y), mul(aj, wb.y));
     const Vd<G> wz = add(mul(ai, wa.z), mul(aj, wb.z));
@@ -567,13 +571,13 @@ HF_TARGET_AVX512 HF_INLINE void chunk(ParticleArrays& P, NeighborList& nl, const
 }
 
 // Pairs p0 .. p1 of a block in chunks of 16, then one of 8; returns where the remainder starts.
-template <bool kDamped, bool kFriction, bool kJac>
+template <bool kDamped, bool kFriction, bool kJac, bool kUpper>
 HF_TARGET_AVX512 HF_INLINE std::uint32_t chunks(ParticleArrays& P, NeighborList& nl,
                                                 const PairConsts& k, std::uint32_t p0,
                                                 std::uint32_t p1, std::uint32_t split) {
-  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, kJac, 2>(P, nl, k, p0, split);
+  for (; p0 + 16 <= p1; p0 += 16) chunk<kDamped, kFriction, kJac, 2, kUpper>(P, nl, k, p0, split);
   if (p0 + 8 <= p1) {
-    chunk<kDamped, kFriction, kJac, 1>(P, nl, k, p0, split);
+    chunk<kDamped, kFriction, kJac, 1, kUpper>(P, nl, k, p0, split);
     p0 += 8;
   }
   return p0;
@@ -589,13 +593,16 @@ HF_TARGET_AVX512 void pair_block(ParticleArrays& P, NeighborList& nl, const Unif
                                  double dt, int b, const UpperState* up = nullptr) {
   constexpr bool kDamped = Law::NormalLaw::kHasDamping;
   constexpr bool kFriction = Law::TangentialLaw::kHasFriction;
-  PairConsts k{mat.p.E_eff, mat.p.A,    mat.p.k_t, mat.p.gamma_t,
-               mat.p.mu_s,  mat.p.mu_d, dt,        -1.0 / mat.p.k_t};
-  k.up = up ? *up : UpperState{P.pos.data(), P.vel.data(), P.omega.data()};
+  // const: the stores of the write-back cannot change it, so its members stay in registers.
+  const PairConsts k{mat.p.E_eff, mat.p.A, mat.p.k_t,        mat.p.gamma_t,          mat.p.mu_s,
+                     mat.p.mu_d,  dt,      -1.0 / mat.p.k_t, up ? *up : UpperState{}};
   const std::uint32_t split = nl.layer_begin[b + 1];
   const std::uint32_t p1 = nl.block_begin[b + 1];
   std::uint32_t p0 = nl.block_begin[b];
-  p0 = chunks<kDamped, kFriction, kJac>(P, nl, k, p0, p1, split);
+  // The boundary blocks (one per range boundary) take the variant that reads k.up; the others
+  // keep P's arrays, and three fewer live pointers.
+  p0 = up ? chunks<kDamped, kFriction, kJac, true>(P, nl, k, p0, p1, split)
+          : chunks<kDamped, kFriction, kJac, false>(P, nl, k, p0, p1, split);
   for (; p0 < p1; ++p0) pair_one<Law, UniformMaterial, kJac>(P, nl, mat, dt, p0, split);
 }
 

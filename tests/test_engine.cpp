@@ -455,7 +455,8 @@ TEST(EngineThreads, OneAndTwoThreadsAgreeToTheBit) {
 
 // The range boundary's copies (range_exchange.hpp): 2 threads with them, 2 threads without them
 // and 1 thread agree to the bit over 1000 steps with re-sorts, the run split into three calls
-// (each call's start refills the copies from the predicted state).
+// (each call's start refills the copies from the predicted state). The measured choice runs
+// the first window (256 steps) with the copies and the second without, so the run switches.
 TEST(EngineThreads, RangeExchangeSameBitsWithAndWithoutTheCopies) {
   Engine a, b, c;
   for (Engine* e : {&a, &b, &c}) {
@@ -467,13 +468,18 @@ TEST(EngineThreads, RangeExchangeSameBitsWithAndWithoutTheCopies) {
   {
     OmpThreads two(2);
     a.init();
-    a.run(300);
+    a.run(200);
     ASSERT_EQ(a.range_boundaries().size(), 1u) << "the copies must be in use";
-    a.run(1);
+    a.run(101);
+    EXPECT_TRUE(a.range_boundaries().empty()) << "the second window runs without them";
     a.run(699);
+    EXPECT_GE(a.exchange_steps(), 256);
+    EXPECT_LT(a.exchange_steps(), 1000);
+    EXPECT_GE(a.exchange_switches(), 1);
     b.init();
     b.run(1000);
     EXPECT_TRUE(b.range_boundaries().empty());
+    EXPECT_EQ(b.exchange_steps(), 0);
   }
   {
     OmpThreads one(1);
@@ -485,6 +491,41 @@ TEST(EngineThreads, RangeExchangeSameBitsWithAndWithoutTheCopies) {
   expect_same_state(a, b);
   expect_same_state(a, c);
   EXPECT_EQ(a.neighbors.rebuilds, c.neighbors.rebuilds);
+}
+
+// The choice between the copies and none: a window with, one without, then the faster for kKeep
+// windows; without measurements it keeps the copies.
+TEST(EngineThreads, ExchangeChooserKeepsTheFasterAndTriesAgain) {
+  ExchangeChooser c;
+  auto window = [&c](double step_seconds) {
+    for (int k = 0; k < 100; ++k) c.add(step_seconds);
+  };
+  EXPECT_FALSE(c.next_window());  // window 0: with the copies (as before the first)
+  EXPECT_TRUE(c.use());
+  window(1.0e-3);
+  EXPECT_TRUE(c.next_window());  // window 1: without
+  EXPECT_FALSE(c.use());
+  window(0.9e-3);
+  c.next_window();  // without was faster: kept
+  EXPECT_FALSE(c.use());
+  EXPECT_NEAR(c.mean_on(), 1.0e-3, 1e-15);
+  EXPECT_NEAR(c.mean_off(), 0.9e-3, 1e-15);
+  for (int w = 1; w < ExchangeChooser::kKeep; ++w) {
+    window(0.5e-3);  // windows that keep do not change the means
+    EXPECT_FALSE(c.next_window());
+  }
+  EXPECT_TRUE(c.next_window());  // a trial with the copies again
+  EXPECT_TRUE(c.use());
+  window(0.8e-3);
+  EXPECT_TRUE(c.next_window());
+  window(0.9e-3);
+  EXPECT_TRUE(c.next_window());  // now the copies are faster
+  EXPECT_TRUE(c.use());
+  ExchangeChooser none;  // windows without a measured step (all rebuilt): keep the copies
+  none.next_window();
+  none.next_window();
+  none.next_window();
+  EXPECT_TRUE(none.use());
 }
 
 // The near list (neighbor.hpp): the kernels over the pairs within r_i + r_j + 2 delta of the last

@@ -426,6 +426,12 @@ class Runner {
       log_.say(table.str());
     }
     j["neighbor_rebuilds"] = e_.neighbors.rebuilds;
+    // The range boundary copies (kernels/range_exchange.hpp), chosen by measurement.
+    const ExchangeChooser& xc = e_.exchange_choice();
+    j["range_exchange"] = {{"steps_with_copies", e_.exchange_steps()},
+                           {"switches", e_.exchange_switches()},
+                           {"last_trial_ms_per_step_with", 1e3 * xc.mean_on()},
+                           {"last_trial_ms_per_step_without", 1e3 * xc.mean_off()}};
     j["stopped_by_clog"] = code == 4;
     if (hopper_) {
       const auto st = hopper_->state();
