@@ -21,6 +21,7 @@
 #pragma once
 
 #include <algorithm>
+#include <array>
 #include <cstdint>
 #include <vector>
 
@@ -65,26 +66,29 @@ inline void stream_fence() {
 // last-level caches, and cost when they share one (the streamed lines must then come back from
 // memory): on this VM, which moves its vCPUs between the two, +4 % and -4 % for the peer hopper's
 // 2-thread step. So it is measured as the run goes: a window of kWindow steps with the copies,
-// one without, then the faster for kKeep windows, and again. The steps that rebuilt or filtered
-// the list (or switched) are left out of the means. Either choice gives the same bits.
+// one without, then the faster for kKeep windows, and again. A window's figure is the median of
+// its step times (a mean let one stall of the machine decide a whole cycle); the steps that
+// rebuilt or filtered the list (or switched) are left out. Either choice gives the same bits.
 class ExchangeChooser {
  public:
   static constexpr long kWindow = 256;  // steps
-  static constexpr int kKeep = 14;      // windows
+  static constexpr int kKeep = 6;       // windows
 
   bool use() const { return use_; }
   // The wall time (s) of a step that neither rebuilt nor filtered.
   void add(double seconds) {
-    sum_ += seconds;
-    ++count_;
+    if (count_ < kWindow) times_[count_++] = seconds;
   }
   // At the start of each window (every thread knows when from the step index; one calls it):
   // closes the window that ended and says whether the choice changed.
   bool next_window() {
-    const double mean = count_ > 0 ? sum_ / static_cast<double>(count_) : 0.0;
-    if (phase_ == 0) mean_on_ = mean;
-    if (phase_ == 1) mean_off_ = mean;
-    sum_ = 0;
+    double median = 0;
+    if (count_ > 0) {
+      std::nth_element(times_.begin(), times_.begin() + count_ / 2, times_.begin() + count_);
+      median = times_[count_ / 2];
+    }
+    if (phase_ == 0) median_on_ = median;
+    if (phase_ == 1) median_off_ = median;
     count_ = 0;
     phase_ = (phase_ + 1) % (kKeep + 2);
     const bool was = use_;
@@ -93,18 +97,19 @@ class ExchangeChooser {
     else if (phase_ == 1)
       use_ = false;
     else
-      use_ = !(mean_on_ > 0 && mean_off_ > 0) || mean_on_ <= mean_off_;
+      use_ = !(median_on_ > 0 && median_off_ > 0) || median_on_ <= median_off_;
     return use_ != was;
   }
-  // Means (s per step) of the last two trial windows, 0 until measured.
-  double mean_on() const { return mean_on_; }
-  double mean_off() const { return mean_off_; }
+  // Medians (s per step) of the last two trial windows, 0 until measured.
+  double median_on() const { return median_on_; }
+  double median_off() const { return median_off_; }
 
  private:
   bool use_ = true;
   int phase_ = kKeep + 1;  // 0: trying with the copies, 1: without, 2 ..: keeping the faster
-  double sum_ = 0, mean_on_ = 0, mean_off_ = 0;
+  double median_on_ = 0, median_off_ = 0;
   long count_ = 0;
+  std::array<double, kWindow> times_{};
 };
 
 class RangeExchange {

@@ -508,8 +508,8 @@ TEST(EngineThreads, ExchangeChooserKeepsTheFasterAndTriesAgain) {
   window(0.9e-3);
   c.next_window();  // without was faster: kept
   EXPECT_FALSE(c.use());
-  EXPECT_NEAR(c.mean_on(), 1.0e-3, 1e-15);
-  EXPECT_NEAR(c.mean_off(), 0.9e-3, 1e-15);
+  EXPECT_NEAR(c.median_on(), 1.0e-3, 1e-15);
+  EXPECT_NEAR(c.median_off(), 0.9e-3, 1e-15);
   for (int w = 1; w < ExchangeChooser::kKeep; ++w) {
     window(0.5e-3);  // windows that keep do not change the means
     EXPECT_FALSE(c.next_window());
@@ -526,6 +526,14 @@ TEST(EngineThreads, ExchangeChooserKeepsTheFasterAndTriesAgain) {
   none.next_window();
   none.next_window();
   EXPECT_TRUE(none.use());
+  // One stall of the machine in a trial window does not decide: the median, not the mean.
+  ExchangeChooser m;
+  m.next_window();
+  for (int k = 0; k < 200; ++k) m.add(k < 60 ? 5.0e-3 : 1.0e-3);  // with: 60 steps stalled
+  m.next_window();
+  for (int k = 0; k < 200; ++k) m.add(1.05e-3);  // without: 5 % slower
+  m.next_window();
+  EXPECT_TRUE(m.use());
 }
 
 // The near list (neighbor.hpp): the kernels over the pairs within r_i + r_j + 2 delta of the last

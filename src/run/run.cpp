@@ -430,8 +430,8 @@ class Runner {
     const ExchangeChooser& xc = e_.exchange_choice();
     j["range_exchange"] = {{"steps_with_copies", e_.exchange_steps()},
                            {"switches", e_.exchange_switches()},
-                           {"last_trial_ms_per_step_with", 1e3 * xc.mean_on()},
-                           {"last_trial_ms_per_step_without", 1e3 * xc.mean_off()}};
+                           {"last_trial_median_ms_per_step_with", 1e3 * xc.median_on()},
+                           {"last_trial_median_ms_per_step_without", 1e3 * xc.median_off()}};
     j["stopped_by_clog"] = code == 4;
     if (hopper_) {
       const auto st = hopper_->state();
