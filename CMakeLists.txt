@@ -128,6 +128,9 @@ if(HOPPERFLOW_BUILD_BENCH)
   add_executable(hf_core_probe bench/tools/core_probe.cpp)
   find_package(Threads REQUIRED)
   target_link_libraries(hf_core_probe PRIVATE Threads::Threads)
+  # What writing lines the other CPU has just read costs, per way of writing (bench/tools).
+  add_executable(hf_line_handoff bench/tools/line_handoff.cpp)
+  target_link_libraries(hf_line_handoff PRIVATE Threads::Threads)
   # A deliberately slowed benchmark, to test the regression check (bench/inject_delay.hpp):
   # -DHOPPERFLOW_BENCH_INJECT_DELAY_US=200 makes every timed step of hf_bench busy-wait 200 us.
   # The header is force-included, so the benchmark loops need only `hf_bench_inject_delay();`.

@@ -336,6 +336,7 @@ class Engine {
   void setup_exchange(int nthreads) {
     const bool on = exchange_applies<kInt>(nthreads) && exchange_choice_.use() &&
                     schedule_.threads() == nthreads && planned_for_ == neighbors.version;
+    schedule_.set_swap(on);
     exchange_.setup(particles, neighbors, on ? schedule_.boundaries() : std::vector<int>{});
   }
 

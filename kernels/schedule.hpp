@@ -38,6 +38,13 @@ class StepSchedule {
 
   int threads() const { return threads_; }
   int blocks() const { return blocks_; }
+  // Whether the owners that can take their first two blocks swapped do. Only between steps.
+  void set_swap(bool on) {
+    swap_on_ = on;
+    swap_first_.assign(can_swap_.size(), 0);
+    for (std::size_t r = 0; r < can_swap_.size(); ++r) swap_first_[r] = on && can_swap_[r];
+  }
+
   // The block thread t takes first at every step, or -1 if its range is empty.
   int first_block(int t) const {
     if (t >= threads_ || range_[t] >= range_[t + 1]) return -1;
@@ -73,12 +80,14 @@ class StepSchedule {
       if (range_[r + 1] - range_[r] > 1) from_top_[r] = cost[range_[r + 1] - 1] > cost[range_[r]];
     // Where two owners start at the same boundary, the layer they share was finished by whichever
     // completed its block last, a coin toss at each step that moved the layer's data between the
-    // threads' caches. The upper owner now takes its first two blocks in swapped order, so that
-    // it finishes that layer itself at (nearly) every step.
-    swap_first_.assign(nthreads, 0);
+    // threads' caches. With the range boundary copies on (set_swap), the upper owner takes its
+    // first two blocks in swapped order, so that it finishes that layer itself at (nearly) every
+    // step; without them it did not pay (docs/performance.md).
+    can_swap_.assign(nthreads, 0);
     for (int r = 0; r + 1 < nthreads; ++r)
       if (from_top_[r] && !from_top_[r + 1] && range_[r + 2] - range_[r + 1] >= 3)
-        swap_first_[r + 1] = 1;
+        can_swap_[r + 1] = 1;
+    set_swap(swap_on_);
     for (int s = 0; s < 2; ++s) {
       if (claim_cap_ < nthreads) claims_[s] = std::make_unique<Claim[]>(nthreads);
       reset_claims(s);
@@ -164,6 +173,8 @@ class StepSchedule {
   std::vector<int> range_;
   std::vector<char> from_top_;    // per range: its owner starts at its top (costlier) end
   std::vector<char> swap_first_;  // per range: its owner takes its first two blocks swapped
+  std::vector<char> can_swap_;    // per range: its bottom meets the top of an owner's start
+  bool swap_on_ = true;
   std::unique_ptr<Claim[]> claims_[2];
   std::unique_ptr<std::atomic<int>[]> pending_;
 };
