@@ -326,12 +326,15 @@ class Engine {
     e.exchange_.after_finish(e.particles, e.neighbors, L);
   }
 
-  // After a plan and at each run's start (serial): the range boundaries' copies, where they pay.
+  // Whether the range boundary copies can serve this step: the AVX-512 pair kernel reads them,
+  // and the implicit-damping finish would need its damping blocks' down halves copied too.
   template <Integrator kInt>
   bool exchange_applies(int nthreads) const {
     return settings.range_exchange && settings.isa == Isa::kAvx512 &&
            kInt != Integrator::kImplicitDamping && nthreads > 1;
   }
+  // After a plan, at each run's start and when the measured choice changes (one thread, the
+  // others not in the step): the copies on or off, filled from the arrays.
   template <Integrator kInt>
   void setup_exchange(int nthreads) {
     const bool on = exchange_applies<kInt>(nthreads) && exchange_choice_.use() &&
