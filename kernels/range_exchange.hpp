@@ -48,7 +48,7 @@ struct UpperState {
 inline void stream_copy(double* dst, const double* src, std::size_t cnt) {
   std::size_t i = 0;
 #if defined(__SSE2__)
-  if (reinterpret_cast<std::uintptr_t>(dst) & 15) {
+  if (cnt > 0 && (reinterpret_cast<std::uintptr_t>(dst) & 15)) {
     dst[0] = src[0];
     i = 1;
   }

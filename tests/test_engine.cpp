@@ -493,6 +493,25 @@ TEST(EngineThreads, RangeExchangeSameBitsWithAndWithoutTheCopies) {
   EXPECT_EQ(a.neighbors.rebuilds, c.neighbors.rebuilds);
 }
 
+// stream_copy copies exactly cnt doubles, whatever the destination's alignment, and nothing
+// when cnt is 0 (an empty layer).
+TEST(EngineThreads, StreamCopyCopiesExactlyTheRange) {
+  alignas(64) double src[24], dst[24];
+  for (int off = 0; off < 2; ++off)
+    for (std::size_t cnt = 0; cnt <= 9; ++cnt) {
+      for (int k = 0; k < 24; ++k) {
+        src[k] = 1.0 + k;
+        dst[k] = -1.0;
+      }
+      stream_copy(dst + off, src, cnt);
+      stream_fence();
+      for (int k = 0; k < 24; ++k) {
+        const bool inside = k >= off && k < off + static_cast<int>(cnt);
+        EXPECT_EQ(dst[k], inside ? src[k - off] : -1.0) << "offset " << off << ", count " << cnt;
+      }
+    }
+}
+
 // The choice between the copies and none: a window with, one without, then the faster for kKeep
 // windows; without measurements it keeps the copies.
 TEST(EngineThreads, ExchangeChooserKeepsTheFasterAndTriesAgain) {
