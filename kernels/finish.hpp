@@ -23,15 +23,10 @@
 
 namespace hf {
 
-static_assert(sizeof(Vec3) == 3 * sizeof(double), "Vec3 arrays are read as flat doubles");
-
 // A Vec3 array from element k on as doubles (a plain pointer, so the vectoriser sees a flat
-// array, not a struct member indexed past itself).
+// array, not a struct member indexed past itself; flat() of a pointer is vec3.hpp's).
 inline double* flat(Vec3Array& v, std::size_t k) {
-  return reinterpret_cast<double*>(v.data() + k);
-}
-inline const double* flat(const Vec3* v) {
-  return reinterpret_cast<const double*>(v);
+  return flat(v.data() + k);
 }
 
 // The components a layer pass works on: positions, velocities and angular velocities as flat
@@ -175,25 +170,22 @@ HF_INLINE int finish_layer_body(ParticleArrays& P, NeighborList& nl, const WallS
     // A layer above a range boundary takes its down sums from the exchange's copy (down_f,
     // down_t, by grain), which only the block below writes; it must not clear it.
     Vec3a *sum_f = nl.acc.force.data(), *sum_t = nl.acc.torque.data();  // up at k, down at n + k
-    if (down_f) {
+    // own_down: the down half is the accumulators' (cleared). Inlined: the caller may be AVX-512.
+    auto sums = [&](auto own_down) __attribute__((always_inline)) {
       for (std::size_t k = k0; k < k1; ++k) {
-        P.force[k] = take_up_sum(sum_f[k], down_f[k]);
+        P.force[k] = own_down ? take_sum(sum_f[k], sum_f[n + k]) : take_up_sum(sum_f[k], down_f[k]);
         a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
         if constexpr (kRot) {
-          P.torque[k] = take_up_sum(sum_t[k], down_t[k]);
+          P.torque[k] =
+              own_down ? take_sum(sum_t[k], sum_t[n + k]) : take_up_sum(sum_t[k], down_t[k]);
           w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
         }
       }
-    } else {
-      for (std::size_t k = k0; k < k1; ++k) {
-        P.force[k] = take_sum(sum_f[k], sum_f[n + k]);
-        a_new[k - k0] = P.inv_mass[k] * P.force[k] + g;
-        if constexpr (kRot) {
-          P.torque[k] = take_sum(sum_t[k], sum_t[n + k]);
-          w_new[k - k0] = P.inv_inertia[k] * P.torque[k];
-        }
-      }
-    }
+    };
+    if (down_f)
+      sums(std::false_type{});
+    else
+      sums(std::true_type{});
     profile_mark(prof, StepProfile::kSums, t);
 #if defined(__x86_64__) && defined(__GNUC__)
     if constexpr (kSimdWalls && std::is_same_v<Mat, UniformMaterial>)

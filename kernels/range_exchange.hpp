@@ -189,9 +189,6 @@ class RangeExchange {
 
  private:
   enum Role : std::uint8_t { kNone, kBlock, kUpper };
-  // A Vec3 or Vec3a array as its doubles (x, y, z[, pad] of grain after grain).
-  static double* flat(Vec3* v) { return reinterpret_cast<double*>(v); }
-  static const double* flat(const Vec3* v) { return reinterpret_cast<const double*>(v); }
   bool is_upper(int L) const { return role_.size() > std::size_t(L) && role_[L] == kUpper; }
 
   void send_state(const ParticleArrays& P, const NeighborList& nl, int L) {

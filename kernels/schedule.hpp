@@ -39,11 +39,7 @@ class StepSchedule {
   int threads() const { return threads_; }
   int blocks() const { return blocks_; }
   // Whether the owners that can take their first two blocks swapped do. Only between steps.
-  void set_swap(bool on) {
-    swap_on_ = on;
-    swap_first_.assign(can_swap_.size(), 0);
-    for (std::size_t r = 0; r < can_swap_.size(); ++r) swap_first_[r] = on && can_swap_[r];
-  }
+  void set_swap(bool on) { swap_on_ = on; }
 
   // The block thread t takes first at every step, or -1 if its range is empty.
   int first_block(int t) const {
@@ -87,7 +83,6 @@ class StepSchedule {
     for (int r = 0; r + 1 < nthreads; ++r)
       if (from_top_[r] && !from_top_[r + 1] && range_[r + 2] - range_[r + 1] >= 3)
         can_swap_[r + 1] = 1;
-    set_swap(swap_on_);
     for (int s = 0; s < 2; ++s) {
       if (claim_cap_ < nthreads) claims_[s] = std::make_unique<Claim[]>(nthreads);
       reset_claims(s);
@@ -163,7 +158,7 @@ class StepSchedule {
   // Range r's claims are positions in it; the block at a position is the position itself, except
   // for the first two of a range that swaps them.
   int mapped(int r, int pos) const {
-    if (!swap_first_[r]) return pos;
+    if (!swap_on_ || !can_swap_[r]) return pos;
     const int lo = range_[r];
     return pos == lo ? lo + 1 : (pos == lo + 1 ? lo : pos);
   }
@@ -171,9 +166,8 @@ class StepSchedule {
 
   int threads_ = 0, blocks_ = 0, claim_cap_ = 0, pending_cap_ = 0;
   std::vector<int> range_;
-  std::vector<char> from_top_;    // per range: its owner starts at its top (costlier) end
-  std::vector<char> swap_first_;  // per range: its owner takes its first two blocks swapped
-  std::vector<char> can_swap_;    // per range: its bottom meets the top of an owner's start
+  std::vector<char> from_top_;  // per range: its owner starts at its top (costlier) end
+  std::vector<char> can_swap_;  // per range: its bottom meets an owner's start (swap if swap_on_)
   bool swap_on_ = true;
   std::unique_ptr<Claim[]> claims_[2];
   std::unique_ptr<std::atomic<int>[]> pending_;

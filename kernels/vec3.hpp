@@ -51,6 +51,15 @@ struct alignas(32) Vec3a : Vec3 {
 };
 static_assert(sizeof(Vec3a) == 32, "x, y, z, w in one 256-bit word");
 
+// A Vec3 (or Vec3a) array as its doubles: x, y, z (and w) of element after element.
+static_assert(sizeof(Vec3) == 3 * sizeof(double), "Vec3 arrays are read as flat doubles");
+HF_INLINE double* flat(Vec3* v) {
+  return reinterpret_cast<double*>(v);
+}
+HF_INLINE const double* flat(const Vec3* v) {
+  return reinterpret_cast<const double*>(v);
+}
+
 // A symmetric 3x3 matrix, padded to one 64-byte line: a grain's normal-damping block (kg/s) for
 // the implicit-damping integrator (integrators.hpp).
 struct alignas(64) Sym3 {
