@@ -590,6 +590,9 @@ std::vector<BadScene> bad_scenes() {
        replace(kGoodHopper, "grains = 50", "grains = = 50"),
        {"TOML syntax error", "line"}},
       {"missing [scene]", replace(kGoodHopper, "[scene]", "[physics]"), {"scene", "missing"}},
+      {"integer key given a float beyond any integer (a fuzz finding)",
+       replace(kGoodHopper, "dt = 2e-6", "dt = 2e-6\nseed = 5.5e110"),
+       {"scene.seed", "must be an integer"}},
   };
 }
 

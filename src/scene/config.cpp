@@ -121,7 +121,9 @@ class TomlReader {
   std::int64_t integer(const std::string& k, std::int64_t def) {
     const toml::node* n = get(k);
     if (!n) return def;
-    if (auto v = n->value<std::int64_t>(); v && n->is_integer()) return *v;
+    // The node's type first: toml++'s value<int64_t>() of a float converts it, undefined for
+    // 5.6e110 (a fuzz input).
+    if (const auto* v = n->as_integer()) return v->get();
     fail(k, n, "must be an integer");
   }
   bool boolean(const std::string& k, bool def) {
